@@ -1,0 +1,1 @@
+"""dm_control composer parts: walkers, arenas, props, tasks."""

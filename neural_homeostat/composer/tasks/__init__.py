@@ -1,0 +1,1 @@
+"""Composer tasks of the project, and :func:`load` to build them by name."""

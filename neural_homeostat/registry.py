@@ -1,0 +1,137 @@
+"""Build tasks and environments by name: ``neural_homeostat.load("trp")``."""
+
+from __future__ import annotations
+
+import dataclasses
+import numbers
+import typing
+from typing import Any, Callable
+
+from dm_control import composer
+
+from neural_homeostat.composer.tasks.config import PhysicsConfig, TRPConfig
+from neural_homeostat.homeostasis.rewards import RewardConfig
+
+_TASKS: dict[str, tuple[type, Callable[..., composer.Task]]] = {}
+
+
+def register_task(name: str, config_cls: type, factory: Callable[..., composer.Task]
+                  ) -> None:
+    """Makes ``load(name)`` build ``factory(config, reward)`` from a ``config_cls``."""
+    _TASKS[name] = (config_cls, factory)
+
+
+def task_names() -> list[str]:
+    return sorted(_TASKS)
+
+
+def _check_type(owner: str, field: dataclasses.Field, value: Any) -> None:
+    hint = field.type if not isinstance(field.type, str) else None
+    if hint is None:
+        hint = typing.get_type_hints(_owner_types[owner])[field.name]
+    origin = typing.get_origin(hint)
+    allowed = typing.get_args(hint) if origin is typing.Union else (hint,)
+    for t in allowed:
+        if t is type(None) and value is None:
+            return
+        if t is float and isinstance(value, numbers.Real) and not isinstance(value, bool):
+            return
+        if t is int and isinstance(value, numbers.Integral) and not isinstance(value,
+                                                                               bool):
+            return
+        if t in (str, bool) and isinstance(value, t):
+            return
+        if dataclasses.is_dataclass(t) and isinstance(value, t):
+            return
+    names = " or ".join(getattr(t, "__name__", str(t)) for t in allowed)
+    raise TypeError(f"{owner}.{field.name} must be {names}, got {value!r}")
+
+
+_owner_types: dict[str, type] = {}
+
+
+def validate_config(config: Any) -> None:
+    """Checks every field's type and the obvious ranges; raises one clear message."""
+    cls = type(config)
+    _owner_types[cls.__name__] = cls
+    for field in dataclasses.fields(config):
+        value = getattr(config, field.name)
+        _check_type(cls.__name__, field, value)
+        if dataclasses.is_dataclass(value):
+            validate_config(value)
+    for name in ("n_blue", "n_red", "n_food"):
+        if hasattr(config, name) and getattr(config, name) < 0:
+            raise ValueError(f"{name} must be >= 0, got {getattr(config, name)}")
+    for name in ("sensor_range", "eat_radius", "lattice_spacing", "wall_distance",
+                 "viability_bound", "timestep"):
+        if hasattr(config, name) and not getattr(config, name) > 0:
+            raise ValueError(f"{name} must be > 0, got {getattr(config, name)}")
+    if hasattr(config, "sensor_bins") and config.sensor_bins < 1:
+        raise ValueError(f"sensor_bins must be >= 1, got {config.sensor_bins}")
+    if hasattr(config, "substeps") and config.substeps < 1:
+        raise ValueError(f"substeps must be >= 1, got {config.substeps}")
+
+
+def make_config(name: str, **overrides: Any):
+    """The task's config with ``overrides`` applied (physics fields are accepted flat)."""
+    if name not in _TASKS:
+        raise ValueError(f"unknown task {name!r}; choose one of {task_names()}")
+    config_cls, _ = _TASKS[name]
+    fields = {f.name for f in dataclasses.fields(config_cls)}
+    physics_fields = {f.name for f in dataclasses.fields(PhysicsConfig)}
+    flat = {k: v for k, v in overrides.items() if k in fields}
+    phys = {k: v for k, v in overrides.items() if k in physics_fields and k not in fields}
+    unknown = set(overrides) - set(flat) - set(phys)
+    if unknown:
+        raise TypeError(f"unknown option(s) {sorted(unknown)} for task {name!r}; "
+                        f"valid: {sorted(fields | physics_fields)}")
+    config = config_cls(**flat)
+    if phys:
+        config = dataclasses.replace(
+            config, physics=dataclasses.replace(config.physics, **phys))
+    validate_config(config)
+    return config
+
+
+def make_task(name: str, reward: str | RewardConfig = "shaped", **overrides: Any
+              ) -> composer.Task:
+    """Builds the composer task ``name`` (see :func:`load` for the arguments)."""
+    config = overrides.pop("config", None) or make_config(name, **overrides)
+    if isinstance(reward, str):
+        reward = RewardConfig.named(reward)
+    _, factory = _TASKS[name]
+    return factory(config, reward)
+
+
+def load(name: str, reward: str | RewardConfig = "shaped", seed: int | None = None,
+         **overrides: Any) -> composer.Environment:
+    """A ready ``composer.Environment`` of task ``name`` ("trp" or "thermal").
+
+    Args:
+      name: the task.
+      reward: a reward name (``shaped``, ``homeo``, ``biased``, ``cartpole``, ``food``)
+        with the paper's scales, or a :class:`RewardConfig`.
+      seed: seed of the environment's random state.
+      **overrides: fields of the task's config, e.g. ``n_blue=14, n_red=8,
+        lattice_extent=42, wall_distance=43, sensor_bins=10, sensor_range=12.5`` for
+        the larger TRP variant.
+
+    Raises:
+      ValueError / TypeError: for an unknown task, reward or option, or an impossible
+        setting, with a one-line message.
+    """
+    if seed is not None:
+        overrides["seed"] = seed
+    task = make_task(name, reward, **overrides)
+    return composer.Environment(
+        task, time_limit=task.config.time_limit, random_state=task.config.seed,
+        strip_singleton_obs_buffer_dim=True, recompile_mjcf_every_episode=False,
+        raise_exception_on_physics_error=False)
+
+
+def _trp(config: TRPConfig, reward: RewardConfig) -> composer.Task:
+    from neural_homeostat.composer.tasks.trp import TwoResourceTask
+    return TwoResourceTask(config, reward)
+
+
+register_task("trp", TRPConfig, _trp)
