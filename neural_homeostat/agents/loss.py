@@ -1,0 +1,136 @@
+"""PPO with clipped surrogate and KL penalty; whole-batch advantage standardisation (SPEC 5).
+
+The paper maximises (eq. 4)
+
+    J = E_old[ L_clip - c1 L_vf + c2 S(pi) - c3 D(pi_old || pi) ],
+    D  = mean((rho - 1) - log rho),   rho = pi(a|s) / pi_old(a|s).
+
+:class:`ClipKLPPOLoss` reuses TorchRL's :class:`~torchrl.objectives.ClipPPOLoss` for the
+clipped surrogate, the clipped value loss and the entropy bonus, and adds ``loss_kl``.
+Every ``loss_*`` entry is to be minimised; the training loop backpropagates their sum,
+:func:`total_loss`.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule, dispatch
+from torchrl.objectives import ClipPPOLoss
+
+#: The entries of :meth:`ClipKLPPOLoss.forward` whose sum is the loss to minimise:
+#: ``-L_clip``, ``c1 * L_vf``, ``-c2 * S`` and ``c3 * D``.
+LOSS_KEYS = ("loss_objective", "loss_critic", "loss_entropy", "loss_kl")
+
+
+class ClipKLPPOLoss(ClipPPOLoss):
+    """Clipped PPO plus the penalty ``c3 * mean((rho - 1) - log rho)``.
+
+    Input keys (of one minibatch): ``"observation"``, ``"action"``,
+    ``"action_log_prob"`` (the behaviour policy's, no grad), ``"advantage"`` (already
+    standardised over the whole batch by :func:`standardise_advantage`; this loss never
+    renormalises it), ``"value_target"`` and ``"state_value"`` (the critic's value at
+    collection time, the centre of the value clipping).
+
+    Output keys: the four :data:`LOSS_KEYS`, each a scalar, plus detached diagnostics
+    from ClipPPOLoss (``clip_fraction``, ``entropy``, ``kl_approx`` = mean(-log rho),
+    ``value_clip_fraction``, ``explained_variance``, ``ESS``, ``max_ratio``,
+    ``mean_ratio``) and ``kl_estimate`` = mean((rho - 1) - log rho), the penalised
+    quantity before the coefficient.
+
+    Args:
+      actor_network: the policy (from :func:`~neural_homeostat.agents.models.make_actor`).
+      critic_network: the value network (from
+        :func:`~neural_homeostat.agents.models.make_critic`).
+      clip_epsilon: surrogate clipping, the ratio is clipped to ``[1 - eps, 1 + eps]``.
+      critic_coeff: ``c1``, the value-loss weight.
+      clip_value: value clipping: the new value may move at most this far (in reward
+        units) from ``"state_value"`` before its error stops improving the loss; ``None``
+        turns it off.
+      entropy_coeff: ``c2``, the entropy-bonus weight.
+      kl_coeff: ``c3``, the KL-penalty weight.
+      loss_critic_type: ``"l2"`` (squared error, not halved), ``"l1"`` or ``"smooth_l1"``.
+      separate_losses: if True, the critic loss sends no gradient into shared parameters
+        (there are none with separate networks).
+      reduction: ``"mean"`` (default), ``"sum"`` or ``"none"`` over the minibatch.
+    """
+
+    def __init__(self, actor_network: ProbabilisticTensorDictSequential,
+                 critic_network: TensorDictModule, *, clip_epsilon: float = 0.3,
+                 critic_coeff: float = 0.5, clip_value: float | None = 10.0,
+                 entropy_coeff: float = 0.001, kl_coeff: float = 0.001,
+                 loss_critic_type: str = "l2", separate_losses: bool = False,
+                 reduction: str | None = None) -> None:
+        # Every keyword is spelled out: ClipPPOLoss swallows unknown ones silently.
+        super().__init__(
+            actor_network,
+            critic_network,
+            clip_epsilon=float(clip_epsilon),
+            entropy_bonus=True,
+            entropy_coeff=float(entropy_coeff),
+            critic_coeff=float(critic_coeff),
+            loss_critic_type=loss_critic_type,
+            normalize_advantage=False,  # SPEC 5: standardised once per whole batch instead
+            separate_losses=separate_losses,
+            reduction=reduction,
+            clip_value=None if clip_value is None else float(clip_value),
+        )
+        self.register_coeff_buffer("kl_coeff", float(kl_coeff))
+        self._log_ratio: torch.Tensor | None = None
+
+    @property
+    def out_keys(self) -> list[str]:
+        if self._out_keys is None:
+            self._out_keys = [*super().out_keys, "loss_kl", "kl_estimate"]
+        return self._out_keys
+
+    @out_keys.setter
+    def out_keys(self, values: list[str]) -> None:
+        self._out_keys = values
+
+    def _log_weight(self, tensordict: TensorDictBase, adv_shape: torch.Size):
+        # ClipPPOLoss computes log rho = new - old log-prob here; keep it (with its
+        # graph) for the KL penalty instead of running the actor a second time.
+        out = super()._log_weight(tensordict, adv_shape)
+        self._log_ratio = out[0]
+        return out
+
+    @dispatch
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The loss entries for one minibatch; see the class docstring for the keys."""
+        self._log_ratio = None
+        try:
+            td_out = super().forward(tensordict)
+            log_ratio = self._log_ratio
+        finally:
+            self._log_ratio = None
+        # (rho - 1) - log rho, written with expm1 so it is accurate for small log rho
+        # and exactly zero when the policy has not changed.
+        kl = torch.expm1(log_ratio) - log_ratio
+        td_out.set("loss_kl", self._reduce_loss(self.kl_coeff * kl, tensordict).squeeze(-1))
+        td_out.set("kl_estimate",
+                   self._reduce_loss(kl.detach(), tensordict, reduction="mean").squeeze(-1))
+        return td_out
+
+
+def total_loss(losses: TensorDictBase) -> torch.Tensor:
+    """The scalar to backpropagate: the sum of the :data:`LOSS_KEYS` present in ``losses``."""
+    return sum(losses.get(key) for key in LOSS_KEYS if key in losses.keys())
+
+
+@torch.no_grad()
+def standardise_advantage(td: TensorDictBase, key: str = "advantage",
+                          eps: float = 1e-8) -> TensorDictBase:
+    """Standardise ``td[key]`` to zero mean and unit (population) std over every element.
+
+    Call once per PPO iteration on the whole collected batch (SPEC 5: 300,000 steps),
+    after GAE and before splitting into minibatches. Statistics are taken in float64
+    over all axes (environments and time together); ``eps`` is added to the std.
+    The entry is replaced (not modified in place); ``td`` is returned.
+    """
+    adv = td.get(key)
+    a64 = adv.double()
+    mean = a64.mean()
+    std = a64.std(correction=0)
+    td.set(key, ((a64 - mean) / (std + eps)).to(adv.dtype))
+    return td

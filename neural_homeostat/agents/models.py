@@ -1,0 +1,153 @@
+"""The Beta policy and the value network (SPEC 5).
+
+Both networks read the flat float32 observation under ``"observation"``. The policy
+writes ``"alpha"``, ``"beta"`` (each ``(..., d)``), a sample ``"action"`` in ``[0, 1]^d``
+and its log-probability ``"action_log_prob"`` (``(...)``, summed over the ``d``
+dimensions); mapping the action to the environment's ``[-1, 1]^d`` is an env transform.
+The critic writes ``"state_value"`` (``(..., 1)``). Widths, activation and gains are
+arguments; the defaults are SPEC's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict.nn import InteractionType, TensorDictModule
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.modules import ProbabilisticActor, ValueOperator
+
+from neural_homeostat.agents.beta import LOG_PROB_EPS, IndependentBeta
+
+OBSERVATION_KEY = "observation"
+ACTION_KEY = "action"
+#: Written by the actor at collection time, read by the loss as the old log-prob.
+LOG_PROB_KEY = "action_log_prob"
+ALPHA_KEY = "alpha"
+BETA_KEY = "beta"
+VALUE_KEY = "state_value"
+
+_ACTIVATIONS: dict[str, type[nn.Module]] = {
+    "tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "silu": nn.SiLU,
+}
+
+
+def _activation_class(activation: str | type[nn.Module]) -> type[nn.Module]:
+    """An activation module class, from itself or from a name such as ``"tanh"``."""
+    if isinstance(activation, str):
+        try:
+            return _ACTIVATIONS[activation.lower()]
+        except KeyError:
+            raise ValueError(f"unknown activation {activation!r}; "
+                             f"choose one of {sorted(_ACTIVATIONS)}") from None
+    return activation
+
+
+def _orthogonal_linear(in_features: int, out_features: int, gain: float) -> nn.Linear:
+    """A linear layer with orthogonal weights scaled by ``gain`` and zero bias."""
+    layer = nn.Linear(in_features, out_features)
+    nn.init.orthogonal_(layer.weight, gain=gain)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+def _trunk(in_features: int, hidden: Sequence[int], activation: str | type[nn.Module],
+           gain: float) -> nn.Sequential:
+    """Linear + activation per entry of ``hidden``; empty ``hidden`` gives the identity."""
+    act = _activation_class(activation)
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [_orthogonal_linear(in_features, int(width), gain), act()]
+        in_features = int(width)
+    return nn.Sequential(*layers)
+
+
+class BetaPolicyNet(nn.Module):
+    """Observation -> ``(alpha, beta)``: an MLP trunk and two linear heads.
+
+    ``alpha = softplus(h_alpha) + 1`` and ``beta = softplus(h_beta) + 1``, so both exceed 1
+    and the Beta density is unimodal and zero at the bounds. With head gain 0.01 the
+    heads start near 0 and ``alpha ~= beta ~= 1 + ln 2 ~= 1.69``.
+
+    Args:
+      obs_dim: observation size.
+      action_dim: action size ``d``.
+      hidden: hidden widths of the trunk.
+      activation: activation class or name, after every hidden layer.
+      head_gain: orthogonal gain of the two heads.
+      hidden_gain: orthogonal gain of the hidden layers.
+    """
+
+    def __init__(self, obs_dim: int, action_dim: int, hidden: Sequence[int] = (256, 64),
+                 activation: str | type[nn.Module] = nn.Tanh, head_gain: float = 0.01,
+                 hidden_gain: float = 1.0) -> None:
+        super().__init__()
+        hidden = tuple(int(w) for w in hidden)
+        self.trunk = _trunk(obs_dim, hidden, activation, hidden_gain)
+        features = hidden[-1] if hidden else obs_dim
+        self.alpha_head = _orthogonal_linear(features, action_dim, head_gain)
+        self.beta_head = _orthogonal_linear(features, action_dim, head_gain)
+
+    def forward(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        z = self.trunk(observation)
+        alpha = nn.functional.softplus(self.alpha_head(z)) + 1.0
+        beta = nn.functional.softplus(self.beta_head(z)) + 1.0
+        return alpha, beta
+
+
+def make_actor(obs_dim: int, action_dim: int, hidden: Sequence[int] = (256, 64),
+               activation: str | type[nn.Module] = nn.Tanh, head_gain: float = 0.01,
+               hidden_gain: float = 1.0, log_prob_eps: float = LOG_PROB_EPS
+               ) -> ProbabilisticActor:
+    """The Beta policy as a TorchRL actor (SPEC 5).
+
+    Reads ``"observation"``; writes ``"alpha"``, ``"beta"``, ``"action"`` in
+    ``[0, 1]^d`` and ``"action_log_prob"``. Outside any ``set_exploration_type``
+    context it samples (``InteractionType.RANDOM``); under ``DETERMINISTIC`` it returns
+    the mean ``alpha / (alpha + beta)`` and under ``MODE`` the mode.
+
+    Args:
+      obs_dim: observation size (69 for TRP, 49 for thermal).
+      action_dim: action size ``d`` (8 for TRP, 9 for thermal).
+      hidden: hidden widths of the shared trunk.
+      activation: activation class or name.
+      head_gain: orthogonal gain of the alpha and beta heads.
+      hidden_gain: orthogonal gain of the hidden layers.
+      log_prob_eps: clamp applied to actions before ``log_prob`` (see
+        :data:`~neural_homeostat.agents.beta.LOG_PROB_EPS`).
+    """
+    net = BetaPolicyNet(obs_dim, action_dim, hidden, activation, head_gain, hidden_gain)
+    module = TensorDictModule(net, in_keys=[OBSERVATION_KEY], out_keys=[ALPHA_KEY, BETA_KEY])
+    return ProbabilisticActor(
+        module,
+        in_keys=[ALPHA_KEY, BETA_KEY],
+        out_keys=[ACTION_KEY],
+        spec=Bounded(low=0.0, high=1.0, shape=(action_dim,), dtype=torch.float32),
+        distribution_class=IndependentBeta,
+        distribution_kwargs={"eps": log_prob_eps},
+        return_log_prob=True,
+        log_prob_key=LOG_PROB_KEY,
+        default_interaction_type=InteractionType.RANDOM,
+    )
+
+
+def make_critic(obs_dim: int, hidden: Sequence[int] = (256, 64),
+                activation: str | type[nn.Module] = nn.Tanh, hidden_gain: float = 1.0,
+                output_gain: float = 1.0) -> ValueOperator:
+    """The value network ``V(observation)``, separate from the policy (SPEC 5).
+
+    Reads ``"observation"``; writes ``"state_value"`` of shape ``(..., 1)``.
+
+    Args:
+      obs_dim: observation size.
+      hidden: hidden widths.
+      activation: activation class or name.
+      hidden_gain: orthogonal gain of the hidden layers.
+      output_gain: orthogonal gain of the scalar output layer.
+    """
+    hidden = tuple(int(w) for w in hidden)
+    features = hidden[-1] if hidden else obs_dim
+    net = nn.Sequential(_trunk(obs_dim, hidden, activation, hidden_gain),
+                        _orthogonal_linear(features, 1, output_gain))
+    return ValueOperator(net, in_keys=[OBSERVATION_KEY], out_keys=[VALUE_KEY])
