@@ -1,1 +1,1 @@
-"""envs."""
+"""TorchRL environments around the homeostatic tasks."""
