@@ -4,7 +4,12 @@
 ``dm_control.composer.Environment``; ``load("thermal")`` the body-temperature task.
 """
 
-from neural_homeostat.registry import load, make_config, make_task, task_names
+import os as _os
+
+# Headless rendering by default; a user's own choice (e.g. glfw) is respected.
+_os.environ.setdefault("MUJOCO_GL", "egl")
+
+from neural_homeostat.registry import load, make_config, make_task, task_names  # noqa: E402
 
 __version__ = "0.1.0"
 

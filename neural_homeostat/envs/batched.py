@@ -1,0 +1,278 @@
+"""The fast path: many copies of one compiled task model stepped in one process.
+
+The batched environment steps ``num_envs`` ``MjData`` of the composer task's own
+compiled ``MjModel`` with ``mj_step`` and computes observations, meals, the homeostat
+and rewards with the same numpy core the composer task uses, vectorised over the batch.
+Resets go through the composer task itself (a rare event), so initial states are
+exactly composer's. A parity test proves that the batch matches composer's ``step``.
+
+What makes this valid: food balls never collide, so the physics does not depend on
+where they are, and the walker owns every degree of freedom of the model, so
+``qpos[2:]`` and ``qvel`` are the proprioception.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import mujoco
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.envs import EnvBase
+
+from neural_homeostat.envs import specs
+from neural_homeostat.homeostasis import foraging
+from neural_homeostat.homeostasis.drive import is_viable
+from neural_homeostat.homeostasis.rewards import RewardConfig, total_reward
+from neural_homeostat.registry import load
+
+_PHYSICS_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQACC),
+                     int(mujoco.mjtWarning.mjWARN_BADQVEL),
+                     int(mujoco.mjtWarning.mjWARN_BADQPOS))
+
+
+def quat_yaw(quat: np.ndarray) -> np.ndarray:
+    """Heading of the body x axis projected on the floor, from ``(w, x, y, z)``."""
+    q = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
+
+
+class BodyState:
+    """Batched internal state of one task family; see :func:`body_state_for`."""
+
+    def __init__(self, task, num_envs: int) -> None:
+        self.task = task
+        self.num_envs = num_envs
+
+    def load(self, i: int) -> None:
+        """Copies the composer task's internal state into slot ``i`` after a reset."""
+        raise NotImplementedError
+
+    def step(self, action: np.ndarray, eaten: np.ndarray) -> None:
+        """One control step for the whole batch (meals per kind ``(N, n_kinds)``)."""
+        raise NotImplementedError
+
+    def interoception(self) -> np.ndarray:
+        raise NotImplementedError
+
+
+class NutrientBody(BodyState):
+    """TRP: one nutrient per food kind, eq. 5."""
+
+    def __init__(self, task, num_envs: int) -> None:
+        super().__init__(task, num_envs)
+        self.x = np.zeros((num_envs, len(task.interoception)))
+
+    def load(self, i: int) -> None:
+        self.x[i] = self.task.interoception
+
+    def step(self, action: np.ndarray, eaten: np.ndarray) -> None:
+        self.x = self.task.nutrients.step(self.x, eaten)
+
+    def interoception(self) -> np.ndarray:
+        return self.x
+
+    def set_interoception(self, i: int, x: np.ndarray) -> None:
+        self.x[i] = x
+
+
+_BODIES: dict[str, type] = {"trp": NutrientBody}
+
+
+def register_body(task_name: str, body_cls: type) -> None:
+    """Declares the batched internal-state class of a task family."""
+    _BODIES[task_name] = body_cls
+
+
+class BatchedHomeostatEnv(EnvBase):
+    """``num_envs`` homeostatic tasks in one process, batch ``[num_envs]``.
+
+    Keys and semantics are those of :class:`ComposerHomeostatEnv`. Environments that end
+    are reset through TorchRL's ``_reset`` mask; the others keep their state.
+    Slot ``i`` draws from its own ``RandomState(slot_seeds[i])``, so a composer env
+    seeded with ``slot_seeds[i]`` and given the same actions sees the same episode.
+    """
+
+    def __init__(self, task: str, reward: RewardConfig, num_envs: int = 1,
+                 seed: int = 0, max_episode_steps: int | None = None,
+                 task_overrides: Mapping[str, Any] | None = None,
+                 device: torch.device | str = "cpu") -> None:
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        batch = torch.Size([num_envs])
+        super().__init__(device=device, batch_size=batch)
+        overrides = dict(task_overrides or {})
+        overrides.pop("seed", None)
+        self._composer = load(task, reward=reward, seed=0, **overrides)
+        self._task = self._composer.task
+        if getattr(self._task.config, "terrain_per_episode", False):
+            raise ValueError("the batched env shares one terrain across its "
+                             "environments: use terrain_per_episode=False or the "
+                             "composer backend")
+        if task not in _BODIES:
+            raise ValueError(f"no batched body state for task {task!r}")
+        self._composer.reset()  # compiles the model once
+        self._physics = self._composer.physics
+        self._model = self._physics.model.ptr
+        if self._model.nq != 15 or self._model.nv != 14:
+            raise ValueError("the batched env needs a model whose only degrees of "
+                             f"freedom are the walker's (nq={self._model.nq})")
+        self.num_envs = num_envs
+        self.reward_config = reward
+        self.death_is_terminal = bool(reward.death_is_terminal)
+        self.max_episode_steps = max_episode_steps
+        cfg = self._task.config
+        self._cfg = cfg
+        self._n_motors = self._task.n_motors
+        self._n_kinds = len(cfg.food_kinds)
+        self._food_kind = self._task.food_kind
+        self._points = self._task.lattice
+        self._data = [mujoco.MjData(self._model) for _ in range(num_envs)]
+        self._body = _BODIES[task](self._task, num_envs)
+        n_food = len(self._food_kind)
+        self._food_xy = np.zeros((num_envs, n_food, 2))
+        self._qpos = np.zeros((num_envs, 15))
+        self._qvel = np.zeros((num_envs, 14))
+        self._steps = np.zeros(num_envs, dtype=np.int64)
+        self._last_eaten = np.zeros((num_envs, self._n_kinds), dtype=np.int64)
+        self._physics_error = np.zeros(num_envs, dtype=bool)
+        self._rs: list[np.random.RandomState] = []
+        self.slot_seeds: list[int] = []
+        self._seed_slots(seed)
+
+        self.obs_dim = 27 + self._n_kinds * cfg.sensor_bins + len(
+            cfg.interoception_names)
+        self.action_dim = self._task.action_size
+        self.observation_spec = specs.observation_spec(
+            self.obs_dim, len(cfg.interoception_names), self._n_kinds, batch, device)
+        self.action_spec = specs.action_spec(self.action_dim, batch, device)
+        self.reward_spec = specs.reward_spec(batch, device)
+        self.done_spec = specs.done_spec(batch, device)
+
+    # ------------------------------------------------------------------ seeding
+    @staticmethod
+    def derive_seeds(seed: int, num_envs: int) -> list[int]:
+        """Per-slot seeds derived from one seed (independent streams)."""
+        seq = np.random.SeedSequence(int(seed))
+        return [int(s.generate_state(1)[0]) for s in seq.spawn(num_envs)]
+
+    def _seed_slots(self, seed: int) -> None:
+        self.slot_seeds = self.derive_seeds(seed, self.num_envs)
+        self._rs = [np.random.RandomState(s) for s in self.slot_seeds]
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._seed_slots(0 if seed is None else seed)
+
+    @property
+    def task(self):
+        """The composer task whose model and rules this batch shares."""
+        return self._task
+
+    @property
+    def body(self) -> BodyState:
+        return self._body
+
+    @property
+    def data(self) -> list:
+        """The ``MjData`` of every slot (read-only use, please)."""
+        return self._data
+
+    @property
+    def food_xy(self) -> np.ndarray:
+        return self._food_xy.copy()
+
+    # ------------------------------------------------------------------- resets
+    def _reset_slot(self, i: int) -> None:
+        # Composer's reset, drawing from this slot's random state.
+        self._composer._random_state = self._rs[i]  # pylint: disable=protected-access
+        self._composer.reset()
+        mujoco.mj_copyData(self._data[i], self._model, self._physics.data.ptr)
+        self._body.load(i)
+        self._food_xy[i] = self._task.food_xy
+        self._steps[i] = 0
+        self._last_eaten[i] = 0
+        self._physics_error[i] = False
+        self._qpos[i] = self._data[i].qpos
+        self._qvel[i] = self._data[i].qvel
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDict:
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict["_reset"].reshape(self.num_envs).cpu().numpy()
+        else:
+            mask = np.ones(self.num_envs, dtype=bool)
+        for i in np.flatnonzero(mask):
+            self._reset_slot(int(i))
+        out = self._observation_dict()
+        for key in ("done", "terminated", "truncated"):
+            out[key] = torch.zeros(self.num_envs, 1, dtype=torch.bool)
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    # -------------------------------------------------------------------- steps
+    def _observation_dict(self) -> dict:
+        cfg = self._cfg
+        qpos, qvel = self._qpos, self._qvel
+        extero = foraging.range_sensor(qpos[:, :2], quat_yaw(qpos[:, 3:7]),
+                                       self._food_xy, self._food_kind, self._n_kinds,
+                                       cfg.sensor_bins, cfg.sensor_range)
+        intero = self._body.interoception()
+        obs = np.concatenate([qpos[:, 2:], qvel, extero, intero], axis=1)
+        return {
+            specs.OBSERVATION: torch.from_numpy(obs.astype(np.float32)),
+            specs.INTEROCEPTION: torch.from_numpy(intero.astype(np.float32)),
+            specs.EATEN: torch.from_numpy(self._last_eaten.copy()),
+            specs.PHYSICS_ERROR: torch.from_numpy(self._physics_error[:, None].copy()),
+            specs.STEP_COUNT: torch.from_numpy(self._steps[:, None].copy()),
+        }
+
+    def _step_physics(self, action: np.ndarray) -> np.ndarray:
+        """Steps every slot's physics; returns the mask of diverged slots."""
+        model, substeps = self._model, self._cfg.physics.substeps
+        diverged = np.zeros(self.num_envs, dtype=bool)
+        motors = action[:, :self._n_motors]
+        for i, d in enumerate(self._data):
+            d.ctrl[:] = motors[i]
+            mujoco.mj_step(model, d, substeps)
+            self._qpos[i] = d.qpos
+            self._qvel[i] = d.qvel
+            w = d.warning
+            if (w[_PHYSICS_WARNINGS[0]].number or w[_PHYSICS_WARNINGS[1]].number
+                    or w[_PHYSICS_WARNINGS[2]].number):
+                diverged[i] = True
+        diverged |= ~(np.isfinite(self._qpos).all(1) & np.isfinite(self._qvel).all(1))
+        return diverged
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDict:
+        cfg = self._cfg
+        action = tensordict["action"].detach().cpu().numpy().astype(np.float64)
+        action = action.reshape(self.num_envs, self.action_dim)
+        x_prev = self._body.interoception().copy()
+        diverged = self._step_physics(action)
+        walker_xy = self._qpos[:, :2]
+        eaten = foraging.eaten_mask(walker_xy, self._food_xy, cfg.eat_radius)
+        eaten[diverged] = False
+        per_kind = np.zeros((self.num_envs, self._n_kinds), dtype=np.int64)
+        for k in range(self._n_kinds):
+            per_kind[:, k] = eaten[:, self._food_kind == k].sum(axis=1)
+        self._body.step(action, per_kind)
+        for i in np.flatnonzero(eaten.any(axis=1)):
+            self._food_xy[i] = foraging.respawn(
+                self._rs[i], self._points, self._food_xy[i], eaten[i], walker_xy[i],
+                cfg.respawn_min_distance)
+        x_next = self._body.interoception()
+        died = ~is_viable(x_next, cfg.viability_bound) | diverged
+        reward = total_reward(self.reward_config, x_prev, x_next, per_kind, died,
+                              self._qpos[:, 3:7], action[:, :self._n_motors])
+        reward = np.where(diverged, 0.0, reward)
+        self._steps += 1
+        self._last_eaten = per_kind
+        self._physics_error = diverged
+        capped = (np.zeros(self.num_envs, dtype=bool) if self.max_episode_steps is None
+                  else self._steps >= self.max_episode_steps)
+        out = self._observation_dict()
+        out["reward"] = torch.from_numpy(reward.astype(np.float32)[:, None])
+        out.update(specs.death_flags(torch.from_numpy(died[:, None]),
+                                     torch.from_numpy(capped[:, None]),
+                                     self.death_is_terminal))
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)

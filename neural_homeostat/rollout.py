@@ -1,0 +1,160 @@
+"""Viewer-free rollout: run a policy in a task headless, save its trace and a video.
+
+    python -m neural_homeostat.rollout task=trp policy=random steps=2000
+    python -m neural_homeostat.rollout task=thermal steps=4000 video=run.mp4
+
+Prints a one-line summary and writes ``trace.npz`` (open it with ``numpy.load``):
+``interoception`` (T, k), ``torso_xy`` (T, 2), ``eaten`` (T, n_kinds), ``action``
+(T, A), ``reward`` (T,), ``food_xy`` (n_food, 2) at the start, ``food_kind``,
+``kinds``, and for the thermal task ``temperature_celsius`` (T,). Row t is the state
+after control step t.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+from neural_homeostat.cli import UsageError, parse_args, run_main
+
+
+@dataclasses.dataclass
+class RolloutConfig:
+    """Run one episode of a task headless and record it."""
+
+    task: str = "trp"
+    """Task name: trp or thermal."""
+    policy: str = "random"
+    """random (uniform in [-1, 1]), zero, or checkpoint (needs checkpoint=PATH)."""
+    checkpoint: Optional[str] = None
+    """A checkpoint file or run directory, for policy=checkpoint."""
+    steps: int = 2000
+    """Maximum number of control steps (the episode may end earlier by death)."""
+    seed: int = 0
+    """Seed of the environment and of the random policy."""
+    reward: str = "shaped"
+    """Reward definition (only changes the recorded reward)."""
+    out: str = "trace.npz"
+    """Where the trace is written (.npz)."""
+    video: Optional[str] = None
+    """Write an MP4 or GIF of the rollout to this path (MUJOCO_GL=egl headless)."""
+    camera: str = "walker/follow"
+    """Camera to film with (walker/follow, walker/egocentric or overview)."""
+    video_every: int = 2
+    """Render one frame every this many control steps."""
+    width: int = 480
+    height: int = 360
+    progress: bool = True
+    """Show a progress bar."""
+
+
+def make_policy(cfg: RolloutConfig, env) -> Callable[[dict], np.ndarray]:
+    """A function from the composer observation dict to an action in [-1, 1]."""
+    spec = env.action_spec()
+    if cfg.policy == "random":
+        rs = np.random.RandomState(cfg.seed + 1)
+        return lambda obs: rs.uniform(spec.minimum, spec.maximum)
+    if cfg.policy == "zero":
+        return lambda obs: np.zeros(spec.shape)
+    if cfg.policy == "checkpoint":
+        if not cfg.checkpoint:
+            raise UsageError("policy=checkpoint needs checkpoint=PATH")
+        from neural_homeostat.experiments.agent import load_agent
+        agent = load_agent(cfg.checkpoint, task=cfg.task)
+        return agent.composer_policy(seed=cfg.seed)
+    raise UsageError(f"unknown policy {cfg.policy!r}; choose random, zero or checkpoint")
+
+
+def rollout(cfg: RolloutConfig) -> dict[str, np.ndarray]:
+    """Runs the rollout described by ``cfg`` and returns the trace arrays."""
+    import neural_homeostat as nh
+
+    if cfg.steps < 1:
+        raise UsageError(f"steps must be >= 1, got {cfg.steps}")
+    env = nh.load(cfg.task, reward=cfg.reward, seed=cfg.seed)
+    task = env.task
+    policy = make_policy(cfg, env)
+    if cfg.video:
+        os.makedirs(os.path.dirname(os.path.abspath(cfg.video)), exist_ok=True)
+    writer = _video_writer(cfg) if cfg.video else None
+    ts = env.reset()
+    rows: dict[str, list] = {k: [] for k in ("interoception", "torso_xy", "eaten",
+                                             "action", "reward")}
+    thermal = hasattr(task, "core_temperature_celsius")
+    if thermal:
+        rows["temperature_celsius"] = []
+    start_food = task.food_xy
+    from tqdm import tqdm
+    bar = tqdm(total=cfg.steps, disable=not cfg.progress, desc=f"rollout {cfg.task}",
+               unit="step", leave=False)
+    try:
+        for t in range(cfg.steps):
+            action = policy(ts.observation)
+            ts = env.step(action)
+            rows["interoception"].append(task.interoception.copy())
+            rows["torso_xy"].append(task.torso_xy(env.physics))
+            rows["eaten"].append(task.last_eaten.copy())
+            rows["action"].append(np.asarray(action, dtype=np.float64))
+            rows["reward"].append(ts.reward or 0.0)
+            if thermal:
+                rows["temperature_celsius"].append(task.core_temperature_celsius)
+            if writer is not None and t % max(1, cfg.video_every) == 0:
+                writer.append_data(env.physics.render(
+                    height=cfg.height, width=cfg.width, camera_id=cfg.camera))
+            bar.update(1)
+            if ts.last():
+                break
+    finally:
+        bar.close()
+        if writer is not None:
+            writer.close()
+    trace = {k: np.asarray(v) for k, v in rows.items()}
+    trace.update(food_xy=start_food, food_kind=task.food_kind,
+                 kinds=np.asarray(task.config.food_kinds),
+                 interoception_names=np.asarray(task.config.interoception_names),
+                 termination=np.asarray(task.termination_cause or "none"))
+    return trace
+
+
+def _video_writer(cfg: RolloutConfig):
+    import imageio
+
+    ext = os.path.splitext(cfg.video)[1].lower()
+    if ext not in (".mp4", ".gif"):
+        raise UsageError(f"video must end in .mp4 or .gif, got {cfg.video!r}")
+    fps = 20.0 / max(1, cfg.video_every)
+    if ext == ".gif":
+        return imageio.get_writer(cfg.video, mode="I", duration=1.0 / fps)
+    return imageio.get_writer(cfg.video, fps=fps, macro_block_size=8)
+
+
+def summary_line(cfg: RolloutConfig, trace: dict[str, np.ndarray]) -> str:
+    steps = len(trace["reward"])
+    eaten = trace["eaten"].sum(axis=0) if steps else np.zeros(len(trace["kinds"]))
+    meals = ", ".join(f"{k} {int(n)}" for k, n in zip(trace["kinds"], eaten))
+    intero = ", ".join(f"{n} {v:+.3f}" for n, v in
+                       zip(trace["interoception_names"], trace["interoception"][-1]))
+    end = str(trace["termination"])
+    line = (f"{cfg.task} policy={cfg.policy} seed={cfg.seed}: survived {steps} steps "
+            f"({'ended by ' + end if end != 'none' else 'alive'}), eaten: {meals}; "
+            f"final interoception: {intero}")
+    if "temperature_celsius" in trace:
+        line += f"; core temperature {trace['temperature_celsius'][-1]:.2f} C"
+    return line
+
+
+def main(argv: Sequence[str]) -> None:
+    cfg = parse_args(RolloutConfig, argv)
+    trace = rollout(cfg)
+    os.makedirs(os.path.dirname(os.path.abspath(cfg.out)), exist_ok=True)
+    np.savez_compressed(cfg.out, **trace)
+    print(summary_line(cfg, trace))
+    print(f"trace: {cfg.out}" + (f"; video: {cfg.video}" if cfg.video else ""))
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main))

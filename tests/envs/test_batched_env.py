@@ -1,0 +1,132 @@
+"""The batched fast path matches composer's own step and behaves as a TorchRL env."""
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import check_env_specs
+
+import neural_homeostat as nh
+from neural_homeostat.envs.batched import BatchedHomeostatEnv, quat_yaw
+from neural_homeostat.envs.composer_env import ComposerHomeostatEnv
+from neural_homeostat.envs.factory import make_env
+from neural_homeostat.homeostasis.rewards import RewardConfig
+
+# A crowded, hungry world: balls start 2 m away and are eaten within 1.95 m, and
+# nutrients decay fast, so a short random run has meals, respawns and deaths.
+BUSY_TRP = dict(lattice_extent=2.0, n_blue=3, n_red=2, eat_radius=1.95,
+                nutrient_decay=0.004)
+
+
+def _parity_run(task, overrides, steps, n_envs=2, seed=3):
+    reward = RewardConfig.named("shaped")
+    batched = BatchedHomeostatEnv(task, reward, num_envs=n_envs, seed=seed,
+                                  task_overrides=overrides)
+    refs = [nh.load(task, reward=reward, seed=s, **overrides)
+            for s in batched.slot_seeds]
+    out = batched.reset()
+    first = [r.reset() for r in refs]
+    worst = max(np.abs(out["observation"][i].numpy()
+                       - first[i].observation["observation"]).max()
+                for i in range(n_envs))
+    rs = np.random.RandomState(0)
+    action_dim = batched.action_dim
+    meals = deaths = respawns = 0
+    for _ in range(steps):
+        a = rs.uniform(-1, 1, (n_envs, action_dim)).astype(np.float32)
+        nxt = batched.step(TensorDict({"action": torch.from_numpy(a)}, [n_envs]))["next"]
+        for i, ref in enumerate(refs):
+            ts = ref.step(a[i].astype(np.float64))
+            worst = max(worst,
+                        np.abs(nxt["observation"][i].numpy()
+                               - ts.observation["observation"]).max(),
+                        abs(nxt["reward"][i, 0].item() - ts.reward),
+                        np.abs(nxt["interoception"][i].numpy()
+                               - ref.task.interoception).max())
+            assert bool(nxt["done"][i, 0]) == ts.last()
+            meals += int(ref.task.last_eaten.sum())
+            respawns += int(ref.task.last_eaten.sum() > 0)
+            if ts.last():
+                deaths += 1
+                ref.reset()
+        if nxt["done"].any():
+            batched.reset(TensorDict({"_reset": nxt["done"].clone()}, [n_envs]))
+    return worst, meals, deaths, respawns
+
+
+def test_batched_trp_matches_composer_step_through_meals_respawns_and_deaths():
+    worst, meals, deaths, respawns = _parity_run("trp", BUSY_TRP, steps=400)
+    assert meals > 0 and respawns > 0 and deaths > 0
+    assert worst < 1e-6
+
+
+@pytest.mark.parametrize("terminal", [False, True])
+def test_batched_env_passes_check_env_specs(terminal):
+    reward = RewardConfig.named("cartpole" if terminal else "shaped")
+    check_env_specs(BatchedHomeostatEnv("trp", reward, num_envs=3, seed=0))
+
+
+@pytest.mark.parametrize("terminal", [False, True])
+def test_composer_env_passes_check_env_specs(terminal):
+    reward = RewardConfig.named("food" if terminal else "homeo")
+    env = ComposerHomeostatEnv(nh.load("trp", reward=reward, seed=0),
+                               death_is_terminal=reward.death_is_terminal)
+    check_env_specs(env)
+
+
+def test_policy_side_env_takes_actions_in_unit_box():
+    env = make_env("trp", RewardConfig.named("shaped"), num_envs=2, seed=0)
+    assert torch.all(env.action_spec.space.low == 0)
+    assert torch.all(env.action_spec.space.high == 1)
+    check_env_specs(env)
+
+
+def test_partial_reset_resets_only_the_masked_environment():
+    reward = RewardConfig.named("shaped")
+    env, twin = (BatchedHomeostatEnv("trp", reward, num_envs=3, seed=1)
+                 for _ in range(2))
+    env.reset()
+    twin.reset()
+    td = TensorDict({"action": torch.full((3, 8), 0.3)}, [3])
+    for _ in range(20):
+        env.step(td)
+        twin.step(td)
+    mask = torch.tensor([[False], [True], [False]])
+    env.reset(TensorDict({"_reset": mask}, [3]))
+    nxt, twin_nxt = env.step(td)["next"], twin.step(td)["next"]
+    assert nxt["step_count"][:, 0].tolist() == [21, 1, 21]
+    assert torch.equal(nxt["observation"][[0, 2]], twin_nxt["observation"][[0, 2]])
+    assert not torch.equal(nxt["observation"][1], twin_nxt["observation"][1])
+
+
+def test_death_is_truncation_under_reset_semantics_and_termination_otherwise():
+    for name, terminated in (("shaped", False), ("cartpole", True)):
+        env = BatchedHomeostatEnv("trp", RewardConfig.named(name), num_envs=1, seed=0,
+                                  task_overrides=dict(nutrient_decay=1.5))
+        env.reset()
+        nxt = env.step(TensorDict({"action": torch.zeros(1, 8)}, [1]))["next"]
+        assert bool(nxt["done"][0, 0])
+        assert bool(nxt["terminated"][0, 0]) is terminated
+        assert bool(nxt["truncated"][0, 0]) is (not terminated)
+
+
+def test_episode_cap_truncates_without_terminating():
+    env = BatchedHomeostatEnv("trp", RewardConfig.named("cartpole"), num_envs=2,
+                              seed=0, max_episode_steps=5)
+    env.reset()
+    td = TensorDict({"action": torch.zeros(2, 8)}, [2])
+    for t in range(5):
+        nxt = env.step(td)["next"]
+        assert bool(nxt["done"].any()) is (t == 4)
+    assert nxt["truncated"].all() and not nxt["terminated"].any()
+
+
+def test_yaw_from_quaternion_matches_rotation_about_z():
+    for yaw in (-3.0, -1.0, 0.0, 0.5, 2.9):
+        q = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+        assert quat_yaw(q) == pytest.approx(yaw)
+
+
+def test_bad_num_envs_is_refused():
+    with pytest.raises(ValueError, match="num_envs"):
+        BatchedHomeostatEnv("trp", RewardConfig.named("shaped"), num_envs=0)
