@@ -9,7 +9,8 @@ from typing import Any, Callable
 
 from dm_control import composer
 
-from neural_homeostat.composer.tasks.config import PhysicsConfig, TRPConfig
+from neural_homeostat.composer.tasks.config import (PhysicsConfig, ThermalConfig,
+                                                    TRPConfig)
 from neural_homeostat.homeostasis.rewards import RewardConfig
 
 _TASKS: dict[str, tuple[type, Callable[..., composer.Task]]] = {}
@@ -96,7 +97,13 @@ def make_config(name: str, **overrides: Any):
 def make_task(name: str, reward: str | RewardConfig = "shaped", **overrides: Any
               ) -> composer.Task:
     """Builds the composer task ``name`` (see :func:`load` for the arguments)."""
-    config = overrides.pop("config", None) or make_config(name, **overrides)
+    config = overrides.pop("config", None)
+    if config is None:
+        config = make_config(name, **overrides)
+    else:
+        if overrides:
+            config = dataclasses.replace(config, **overrides)
+        validate_config(config)
     if isinstance(reward, str):
         reward = RewardConfig.named(reward)
     _, factory = _TASKS[name]
@@ -135,3 +142,11 @@ def _trp(config: TRPConfig, reward: RewardConfig) -> composer.Task:
 
 
 register_task("trp", TRPConfig, _trp)
+
+
+def _thermal(config: ThermalConfig, reward: RewardConfig) -> composer.Task:
+    from neural_homeostat.composer.tasks.thermal import ThermalTask
+    return ThermalTask(config, reward)
+
+
+register_task("thermal", ThermalConfig, _thermal)

@@ -8,15 +8,19 @@ _GROUND_RGB = ((0.35, 0.42, 0.35), (0.28, 0.34, 0.28))
 _WALL_RGBA = (0.55, 0.55, 0.6, 1.0)
 
 
-def add_walls(root, half_size: float, height: float, thickness: float) -> list:
-    """Adds four box walls whose inner faces stand at +-``half_size``, in metres."""
+def add_walls(root, distance: float, height: float, thickness: float) -> list:
+    """Adds four box walls centred at +-``distance`` with half-thickness ``thickness``.
+
+    The free area inside is +-(distance - thickness), in metres (SPEC: walls at +-7 m,
+    free area +-6.5 m).
+    """
     walls = []
-    reach = half_size + thickness
+    reach = distance
     for name, pos, size in (
-            ("north", (0, reach, height), (reach, thickness, height)),
-            ("south", (0, -reach, height), (reach, thickness, height)),
-            ("east", (reach, 0, height), (thickness, reach, height)),
-            ("west", (-reach, 0, height), (thickness, reach, height))):
+            ("north", (0, reach, height), (reach + thickness, thickness, height)),
+            ("south", (0, -reach, height), (reach + thickness, thickness, height)),
+            ("east", (reach, 0, height), (thickness, reach + thickness, height)),
+            ("west", (-reach, 0, height), (thickness, reach + thickness, height))):
         walls.append(root.worldbody.add("geom", name=f"wall_{name}", type="box",
                                         pos=pos, size=size, rgba=_WALL_RGBA))
     return walls
@@ -38,13 +42,18 @@ def add_lighting_and_cameras(root, half_size: float) -> None:
 
 
 class WalledFloor(composer.Arena):
-    """A square floor with walls at +-``wall_distance`` metres."""
+    """A square floor with walls centred at +-``wall_distance`` metres.
+
+    The walls are ``2 * wall_thickness`` thick, so the free area is
+    +-(wall_distance - wall_thickness): +-6.5 m by default.
+    """
 
     def _build(self, name: str = "walled_floor", wall_distance: float = 7.0,
-               wall_height: float = 0.5, wall_thickness: float = 0.1) -> None:
+               wall_height: float = 0.5, wall_thickness: float = 0.5) -> None:
         super()._build(name=name)
-        if not wall_distance > 0:
-            raise ValueError(f"wall_distance must be > 0 metres, got {wall_distance}")
+        if not wall_distance > wall_thickness > 0:
+            raise ValueError(f"wall_distance ({wall_distance} m) must exceed the wall "
+                             f"half-thickness ({wall_thickness} m) > 0")
         self._size = wall_distance
         root = self._mjcf_root
         root.asset.add("texture", name="grid", type="2d", builtin="checker",
@@ -52,9 +61,10 @@ class WalledFloor(composer.Arena):
                        height=300)
         root.asset.add("material", name="grid", texture="grid", texrepeat=(1, 1),
                        texuniform=True, reflectance=0.1)
+        self._free = wall_distance - wall_thickness
         self._ground = root.worldbody.add(
             "geom", name="ground", type="plane", material="grid",
-            size=(wall_distance, wall_distance, 0.25))
+            size=(wall_distance + wall_thickness, wall_distance + wall_thickness, 0.25))
         self._walls = add_walls(root, wall_distance, wall_height, wall_thickness)
         add_lighting_and_cameras(root, wall_distance)
 
@@ -64,8 +74,13 @@ class WalledFloor(composer.Arena):
 
     @property
     def wall_distance(self) -> float:
-        """Distance from the centre to each wall's inner face, in metres."""
+        """Distance from the centre to each wall's centre plane, in metres."""
         return self._size
+
+    @property
+    def free_half_size(self) -> float:
+        """Half-width of the free area inside the walls, in metres."""
+        return self._free
 
     def ground_height(self, xy) -> float:
         """Height of the ground under ``xy``, in metres: 0 for a flat floor."""

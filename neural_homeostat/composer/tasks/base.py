@@ -53,10 +53,11 @@ class HomeostaticForagingTask(composer.Task, metaclass=abc.ABCMeta):
                                                config.lattice_spacing)
         foraging.check_capacity(sum(config.food_counts), len(self._points),
                                 config.lattice_spacing, config.respawn_min_distance)
-        if config.lattice_extent > config.wall_distance:
+        free = getattr(arena, "free_half_size", config.wall_distance)
+        if config.lattice_extent > free:
             raise ValueError(
                 f"lattice_extent ({config.lattice_extent} m) puts food outside the "
-                f"walls at {config.wall_distance} m")
+                f"free area inside the walls (+-{free} m)")
         self._food: list[FoodBall] = []
         kinds = []
         for k, (kind, count) in enumerate(zip(config.food_kinds, config.food_counts)):
