@@ -25,6 +25,8 @@ from neural_homeostat.envs import specs
 from neural_homeostat.homeostasis import foraging
 from neural_homeostat.homeostasis.drive import is_viable
 from neural_homeostat.homeostasis.rewards import RewardConfig, total_reward
+from neural_homeostat.homeostasis.constants import CELSIUS_TO_KELVIN
+from neural_homeostat.homeostasis.thermal import kelvin_to_celsius
 from neural_homeostat.registry import load
 
 _PHYSICS_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQACC),
@@ -78,7 +80,50 @@ class NutrientBody(BodyState):
         self.x[i] = x
 
 
-_BODIES: dict[str, type] = {"trp": NutrientBody}
+class ThermalBody(BodyState):
+    """Thermal task: one nutrient and the core temperature (eq. 6, RK4, action held)."""
+
+    def __init__(self, task, num_envs: int) -> None:
+        super().__init__(task, num_envs)
+        self.nutrient = np.zeros(num_envs)
+        self.tau_k = np.zeros(num_envs)
+        self.q_sun = np.zeros(num_envs)
+        self._n_motors = task.n_motors
+        spec = task.action_spec(None)
+        self._low, self._high = spec.minimum, spec.maximum
+
+    def load(self, i: int) -> None:
+        self.nutrient[i] = self.task.nutrient
+        self.tau_k[i] = self.task.core_temperature_kelvin
+        self.q_sun[i] = self.task.q_sun
+
+    def step(self, action: np.ndarray, eaten: np.ndarray) -> None:
+        task = self.task
+        self.nutrient = task.nutrients.step(self.nutrient, eaten[:, 0])
+        action = np.clip(action, self._low, self._high)
+        self.tau_k = task.heat_model.step(
+            self.tau_k, action[:, :self._n_motors], action[:, self._n_motors],
+            self.q_sun, task.control_timestep, task.config.heat_substeps)
+
+    def set_interoception(self, i: int, x: np.ndarray) -> None:
+        self.nutrient[i] = x[0]
+        celsius = self.task.heat_model.denormalise(x[1])
+        self.tau_k[i] = float(celsius) + CELSIUS_TO_KELVIN
+
+    def add_heat(self, i: int, joules: float) -> None:
+        """Adds ``joules`` of heat to slot ``i``'s body (negative removes heat)."""
+        self.tau_k[i] += joules / self.task.heat_model.heat_capacity
+
+    def temperature_celsius(self) -> np.ndarray:
+        return kelvin_to_celsius(self.tau_k)
+
+    def interoception(self) -> np.ndarray:
+        return np.stack([self.nutrient,
+                         self.task.heat_model.normalise(
+                             kelvin_to_celsius(self.tau_k))], axis=1)
+
+
+_BODIES: dict[str, type] = {"trp": NutrientBody, "thermal": ThermalBody}
 
 
 def register_body(task_name: str, body_cls: type) -> None:
@@ -105,7 +150,9 @@ class BatchedHomeostatEnv(EnvBase):
         super().__init__(device=device, batch_size=batch)
         overrides = dict(task_overrides or {})
         overrides.pop("seed", None)
-        self._composer = load(task, reward=reward, seed=0, **overrides)
+        # The shared model (and, for the thermal task, its one terrain) comes from
+        # ``seed``; each slot's episodes come from its own slot seed.
+        self._composer = load(task, reward=reward, seed=seed, **overrides)
         self._task = self._composer.task
         if getattr(self._task.config, "terrain_per_episode", False):
             raise ValueError("the batched env shares one terrain across its "
@@ -181,7 +228,25 @@ class BatchedHomeostatEnv(EnvBase):
 
     @property
     def food_xy(self) -> np.ndarray:
+        """Ball positions of every slot, ``(num_envs, n_food, 2)`` in metres."""
         return self._food_xy.copy()
+
+    def set_food_xy(self, i: int, food_xy: np.ndarray) -> None:
+        """Moves slot ``i``'s balls (on or off the lattice), e.g. for clamping trials."""
+        self._food_xy[i] = np.asarray(food_xy, dtype=np.float64).reshape(
+            self._food_xy.shape[1:])
+
+    def set_walker_xy(self, i: int, xy: np.ndarray) -> None:
+        """Moves slot ``i``'s torso to ``xy`` (metres) keeping the rest of its state."""
+        d = self._data[i]
+        d.qpos[:2] = xy
+        mujoco.mj_forward(self._model, d)
+        self._qpos[i] = d.qpos
+
+    def observe(self) -> TensorDict:
+        """The current observation of every slot (after edits made between steps)."""
+        return TensorDict(self._observation_dict(), batch_size=self.batch_size,
+                          device=self.device)
 
     # ------------------------------------------------------------------- resets
     def _reset_slot(self, i: int) -> None:

@@ -130,3 +130,24 @@ def test_yaw_from_quaternion_matches_rotation_about_z():
 def test_bad_num_envs_is_refused():
     with pytest.raises(ValueError, match="num_envs"):
         BatchedHomeostatEnv("trp", RewardConfig.named("shaped"), num_envs=0)
+
+
+BUSY_THERMAL = dict(lattice_extent=2.0, n_food=5, eat_radius=1.95,
+                    nutrient_decay=0.01, climate="sunny", terrain_seed=7)
+
+
+def test_batched_thermal_matches_composer_step_through_meals_and_deaths():
+    worst, meals, deaths, respawns = _parity_run("thermal", BUSY_THERMAL, steps=300)
+    assert meals > 0 and respawns > 0 and deaths > 0
+    assert worst < 1e-6
+
+
+def test_batched_thermal_env_passes_check_env_specs():
+    check_env_specs(BatchedHomeostatEnv("thermal", RewardConfig.named("shaped"),
+                                        num_envs=2, seed=0))
+
+
+def test_batched_env_refuses_per_episode_terrain():
+    with pytest.raises(ValueError, match="terrain_per_episode"):
+        BatchedHomeostatEnv("thermal", RewardConfig.named("shaped"), num_envs=2,
+                            task_overrides=dict(terrain_per_episode=True))

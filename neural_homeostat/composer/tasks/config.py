@@ -42,7 +42,7 @@ class TRPConfig:
     lattice_spacing: float = 2.0
     """Distance between lattice points."""
     wall_distance: float = 7.0
-    """Inner faces of the walls stand at +-wall_distance."""
+    """Walls are centred at +-wall_distance and 1 m thick: the free area is +-6.5 m."""
     eat_radius: float = 1.0
     """A ball is eaten when the torso's xy is strictly closer than this."""
     respawn_min_distance: float = 2.0
@@ -80,3 +80,103 @@ class TRPConfig:
     @property
     def interoception_names(self) -> tuple[str, ...]:
         return ("blue", "red")
+
+
+CLIMATES = ("random", "cloudy", "sunny")
+"""Values of :attr:`ThermalConfig.climate`."""
+
+
+@dataclasses.dataclass
+class ThermalConfig:
+    """Body-temperature regulation while foraging (SPEC 3). Distances in metres, times
+    in control steps, temperatures in Celsius."""
+
+    name: str = "thermal"
+    n_food: int = 6
+    """Number of (green) food balls; an eaten ball is replaced, so the count stays
+    constant."""
+    lattice_extent: float = 6.0
+    """Food sits on the lattice {-extent, ..., extent}^2."""
+    lattice_spacing: float = 2.0
+    """Distance between lattice points."""
+    wall_distance: float = 7.0
+    """Walls are centred at +-wall_distance and 1 m thick: the free area is +-6.5 m."""
+    eat_radius: float = 1.0
+    """A ball is eaten when the torso's xy is strictly closer than this."""
+    respawn_min_distance: float = 2.0
+    """Balls are never placed closer than this to the walker."""
+    sensor_range: float = 16.0
+    """Range of the food sensor."""
+    sensor_bins: int = 20
+    """Angular bins of the food sensor."""
+    nutrient_decay: float = 0.00015
+    """Subtracted from the nutrient each control step (eq. 5)."""
+    nutrient_gain: float = 0.1
+    """Added to the nutrient per ball eaten (eq. 5)."""
+    nutrient_init: float = 1.0 / 6.0
+    """The initial nutrient is uniform in [-nutrient_init, nutrient_init]."""
+    viability_bound: float = 1.0
+    """Death when the nutrient or the normalised temperature leaves [-bound, bound]."""
+    reset_qpos_noise: float = 0.1
+    """Every qpos coordinate at reset gets U(-noise, noise)."""
+    reset_qvel_noise: float = 0.1
+    """Every qvel coordinate at reset gets noise * N(0, 1)."""
+    time_limit: float = math.inf
+    """Episode time limit, in seconds (no limit in training)."""
+    seed: Optional[int] = None
+    """Seed of the environment's random state; None draws one."""
+    terrain_seed: Optional[int] = None
+    """Seed of the terrain drawn when the environment is built; None derives it from
+    ``seed`` (fresh entropy when both are None)."""
+    terrain_per_episode: bool = False
+    """Redraw the terrain every episode from the episode's random state (else every
+    episode of an environment shares the terrain drawn when it was built)."""
+    terrain_size: float = 20.0
+    """Side of the square heightfield, in metres."""
+    terrain_resolution: int = 50
+    """Heightfield samples per side."""
+    terrain_relief: float = 0.25
+    """Height of the terrain's highest sample above its lowest, in metres."""
+    terrain_bumps: int = 10
+    """Gaussian bumps (hills and dips) summed into each terrain."""
+    terrain_bump_width: float = 1.5
+    """Typical bump width (standard deviation), in metres; each bump's width is uniform
+    in [0.5, 1.5] times this."""
+    climate: str = "random"
+    """Either "random" (sunny or cloudy, drawn per episode), "cloudy" or "sunny"."""
+    sunny_probability: float = 0.5
+    """Chance that a "random" episode is sunny."""
+    sun_cloudy: float = 300.0
+    """Solar flux Q_sun on a cloudy episode, in W / m^2."""
+    sun_sunny: float = 600.0
+    """Solar flux Q_sun on a sunny episode, in W / m^2."""
+    air_celsius: float = 25.0
+    """Air temperature (convection, up-facing long-wave exchange), constant."""
+    ground_celsius: float = 30.0
+    """Ground temperature (conduction, down-facing long-wave exchange), constant."""
+    temperature_low: float = 34.0
+    """Core temperature that normalises to -1 (the paper's 307 K)."""
+    temperature_high: float = 42.0
+    """Core temperature that normalises to +1 (315 K); the setpoint 0 is the midpoint."""
+    temperature_init_spread: float = 2.0 / 3.0
+    """The start temperature is uniform in setpoint +- spread."""
+    motor_heat: float = 5.0
+    """Heat of the motors per unit of sum_i u_i^2 over the 8 motors, in W."""
+    evaporation_max: float = 0.3
+    """Evaporative heat loss at u_ev = 1, in W (at u_ev = -1 it is 0.272 W/kg times the
+    body's 0.19 kg)."""
+    heat_substeps: int = 1
+    """RK4 steps of the heat model per control step."""
+    physics: PhysicsConfig = dataclasses.field(default_factory=PhysicsConfig)
+
+    @property
+    def food_counts(self) -> tuple[int, ...]:
+        return (self.n_food,)
+
+    @property
+    def food_kinds(self) -> tuple[str, ...]:
+        return ("green",)
+
+    @property
+    def interoception_names(self) -> tuple[str, ...]:
+        return ("nutrient", "temperature")

@@ -1,0 +1,218 @@
+"""Body-temperature regulation while foraging (paper section 3.2; SPEC 3).
+
+The walker forages one kind of food on a random hill and must keep two internal
+variables inside [-1, 1]: its nutrient (eq. 5, as in TRP) and its normalised core
+temperature, which follows the heat model of eq. 6
+(:class:`~neural_homeostat.homeostasis.thermal.HeatModel`). The action has a ninth
+dimension, the evaporative action ``u_ev``; the motors heat the body, so regulation
+means moving more or less, seeking food, and sweating.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from dm_env import specs
+
+from neural_homeostat.composer.arenas.hill import Hill
+from neural_homeostat.composer.tasks.base import HomeostaticForagingTask
+from neural_homeostat.composer.tasks.config import CLIMATES, ThermalConfig
+from neural_homeostat.composer.walkers.low_gear_ant import LowGearAnt
+from neural_homeostat.homeostasis.nutrients import NutrientModel
+from neural_homeostat.homeostasis.rewards import RewardConfig
+from neural_homeostat.homeostasis.thermal import (HeatModel, celsius_to_kelvin,
+                                                  kelvin_to_celsius)
+
+_TERRAIN_STREAM = 1
+"""Spawn key that keeps the terrain's random stream apart from the episodes' stream."""
+
+
+def check_config(config: ThermalConfig) -> None:
+    """Raises ValueError, naming the field, for a thermal setting that cannot work."""
+    if config.climate not in CLIMATES:
+        raise ValueError(f"climate must be one of {list(CLIMATES)}, "
+                         f"got {config.climate!r}")
+    checks = (
+        ("sunny_probability", 0 <= config.sunny_probability <= 1, "lie in [0, 1]"),
+        ("sun_cloudy", config.sun_cloudy >= 0, "be >= 0 W/m^2"),
+        ("sun_sunny", config.sun_sunny >= 0, "be >= 0 W/m^2"),
+        ("temperature_init_spread", config.temperature_init_spread >= 0, "be >= 0 C"),
+        ("motor_heat", config.motor_heat >= 0, "be >= 0 W"),
+        ("evaporation_max", config.evaporation_max >= 0, "be >= 0 W"),
+        ("heat_substeps", config.heat_substeps >= 1, "be >= 1"),
+        ("nutrient_decay", config.nutrient_decay >= 0, "be >= 0"),
+        ("terrain_size", config.terrain_size > 0, "be > 0 m"),
+        ("terrain_resolution", config.terrain_resolution >= 2, "be >= 2"),
+        ("terrain_relief", config.terrain_relief > 0, "be > 0 m"),
+        ("terrain_bumps", config.terrain_bumps >= 1, "be >= 1"),
+        ("terrain_bump_width", config.terrain_bump_width > 0, "be > 0 m"),
+    )
+    for name, valid, rule in checks:
+        if not valid:
+            raise ValueError(f"{name} must {rule}, got {getattr(config, name)}")
+    if not config.temperature_low < config.temperature_high:
+        raise ValueError(
+            f"temperature_low ({config.temperature_low} C) must be below "
+            f"temperature_high ({config.temperature_high} C)")
+    if config.terrain_size / 2 < config.wall_distance + 0.5:
+        raise ValueError(
+            f"terrain_size ({config.terrain_size} m) must reach past the walls at "
+            f"+-{config.wall_distance} m (and their 0.5 m half-thickness)")
+
+
+def heat_model(config: ThermalConfig) -> HeatModel:
+    """The heat model with the config's values; the rest are SPEC 3's defaults."""
+    setpoint = 0.5 * (config.temperature_low + config.temperature_high)
+    return HeatModel(
+        air_celsius=config.air_celsius, ground_celsius=config.ground_celsius,
+        sun_cloudy=config.sun_cloudy, sun_sunny=config.sun_sunny,
+        sunny_probability=config.sunny_probability,
+        low_celsius=config.temperature_low, high_celsius=config.temperature_high,
+        init_low_celsius=setpoint - config.temperature_init_spread,
+        init_high_celsius=setpoint + config.temperature_init_spread,
+        motor_heat=config.motor_heat, evaporation_max=config.evaporation_max)
+
+
+def terrain_random_state(config: ThermalConfig) -> np.random.RandomState:
+    """Random state of the terrain drawn at construction (see ``terrain_seed``)."""
+    if config.terrain_seed is not None:
+        return np.random.RandomState(config.terrain_seed)
+    if config.seed is None:
+        return np.random.RandomState()  # fresh entropy
+    seq = np.random.SeedSequence(config.seed, spawn_key=(_TERRAIN_STREAM,))
+    return np.random.RandomState(seq.generate_state(4))
+
+
+class ThermalTask(HomeostaticForagingTask):
+    """Forage green balls on a hill while keeping the core temperature near 38 C.
+
+    Action, 9 values in [-1, 1]: the 8 motors, then the evaporative action ``u_ev``.
+    Interoception: ``(nutrient, normalised temperature)``; 34 and 42 C map to -1 and 1.
+    Each control step the nutrient decays by ``nutrient_decay`` and gains
+    ``nutrient_gain`` per ball eaten; the core temperature is advanced by the heat
+    model over the control step (0.05 s) with the step's action held, the action
+    clipped to [-1, 1] as the motors clip it. The solar flux is drawn per episode
+    (``climate="random"``) or fixed. The control cost of the reward sees the 8 motors
+    only.
+    """
+
+    def __init__(self, config: ThermalConfig = ThermalConfig(),
+                 reward: RewardConfig = RewardConfig(),
+                 walker: LowGearAnt | None = None) -> None:
+        check_config(config)
+        self._heat = heat_model(config)
+        self._nutrients = NutrientModel(decay=config.nutrient_decay,
+                                        food_gain=config.nutrient_gain,
+                                        init_low=-config.nutrient_init,
+                                        init_high=config.nutrient_init)
+        self._nutrient = 0.0
+        self._tau_k = float(celsius_to_kelvin(self._heat.setpoint_celsius))
+        self._climate = "sunny" if config.climate == "sunny" else "cloudy"
+        arena = Hill(wall_distance=config.wall_distance,
+                     terrain_size=config.terrain_size,
+                     resolution=config.terrain_resolution,
+                     relief=config.terrain_relief, n_bumps=config.terrain_bumps,
+                     bump_width=config.terrain_bump_width,
+                     per_episode=config.terrain_per_episode,
+                     random_state=terrain_random_state(config))
+        super().__init__(config, reward, arena, walker)
+        motors = self._walker.action_spec
+        self._action_spec = specs.BoundedArray(
+            shape=(self.action_size,), dtype=motors.dtype,
+            minimum=np.append(motors.minimum, -1.0),
+            maximum=np.append(motors.maximum, 1.0),
+            name="\t".join([motors.name, "u_ev"]))
+
+    # ------------------------------------------------------------------ structure
+    @property
+    def action_size(self) -> int:
+        """8 motors, then ``u_ev``."""
+        return self.n_motors + 1
+
+    def action_spec(self, physics) -> specs.BoundedArray:
+        return self._action_spec
+
+    @property
+    def heat_model(self) -> HeatModel:
+        return self._heat
+
+    @property
+    def nutrients(self) -> NutrientModel:
+        return self._nutrients
+
+    # ---------------------------------------------------------------- body state
+    @property
+    def interoception(self) -> np.ndarray:
+        """``(nutrient, normalised temperature)``."""
+        return np.array([self._nutrient,
+                         float(self._heat.normalise(self.core_temperature_celsius))])
+
+    @property
+    def nutrient(self) -> float:
+        return self._nutrient
+
+    @property
+    def core_temperature_celsius(self) -> float:
+        """Core temperature, in Celsius."""
+        return float(kelvin_to_celsius(self._tau_k))
+
+    @property
+    def core_temperature_kelvin(self) -> float:
+        """Core temperature, in kelvin (the heat model's own unit)."""
+        return self._tau_k
+
+    @property
+    def climate(self) -> str:
+        """This episode's weather, "sunny" or "cloudy"."""
+        return self._climate
+
+    @property
+    def q_sun(self) -> float:
+        """This episode's solar flux, in W / m^2."""
+        return float(self._heat.sun_sunny if self._climate == "sunny"
+                     else self._heat.sun_cloudy)
+
+    def set_interoception(self, x: np.ndarray) -> None:
+        """Overwrites ``(nutrient, normalised temperature)`` (experiments and tests)."""
+        nutrient, temperature = np.asarray(x, dtype=np.float64).reshape(2)
+        self.set_nutrient(nutrient)
+        self.set_temperature_celsius(float(self._heat.denormalise(temperature)))
+
+    def set_nutrient(self, nutrient: float) -> None:
+        """Overwrites the nutrient level."""
+        self._nutrient = float(nutrient)
+
+    def set_temperature_celsius(self, celsius: float) -> None:
+        """Overwrites the core temperature, given in Celsius."""
+        self._tau_k = float(celsius_to_kelvin(celsius))
+
+    def set_climate(self, climate: str) -> None:
+        """Overwrites this episode's weather, "sunny" or "cloudy"."""
+        if climate not in CLIMATES[1:]:
+            raise ValueError(f"climate must be 'cloudy' or 'sunny', got {climate!r}")
+        self._climate = climate
+
+    def add_heat(self, joules: float) -> None:
+        """Adds ``joules`` of heat to the body now (negative removes it): the core
+        temperature jumps by ``joules / C``. The walker observes it from the next step."""
+        self._tau_k += float(joules) / self._heat.heat_capacity
+
+    # ------------------------------------------------------------------ episodes
+    def initialize_episode(self, physics, random_state) -> None:
+        self._arena.initialize_terrain(physics, random_state)
+        super().initialize_episode(physics, random_state)
+
+    def _initialize_body(self, physics, random_state) -> None:
+        self._nutrient = float(self._nutrients.initial(random_state, ()))
+        self._tau_k = float(celsius_to_kelvin(self._heat.initial_celsius(random_state)))
+        if self._config.climate == "random":
+            sunny = random_state.uniform() < self._heat.sunny_probability
+            self._climate = "sunny" if sunny else "cloudy"
+        else:
+            self._climate = self._config.climate
+
+    def _update_body(self, physics, action, eaten) -> None:
+        self._nutrient = float(self._nutrients.step(self._nutrient, eaten[0]))
+        action = np.clip(action, self._action_spec.minimum, self._action_spec.maximum)
+        self._tau_k = float(self._heat.step(
+            self._tau_k, action[:self.n_motors], action[self.n_motors], self.q_sun,
+            self.control_timestep, self._config.heat_substeps))

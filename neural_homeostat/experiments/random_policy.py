@@ -1,0 +1,145 @@
+"""How long a uniformly random policy survives, and how fast ``env.step`` runs.
+
+Usage (``key=value`` arguments; ``task`` and ``climate`` take comma-separated lists and
+every combination is run, one environment each)::
+
+    python -m neural_homeostat.experiments.random_policy task=thermal climate=sunny episodes=10
+    python -m neural_homeostat.experiments.random_policy task=thermal,trp climate=cloudy,sunny
+
+Actions are drawn from U(-1, 1) per dimension, from a random state of their own
+(``seed``), so the environment's stream (also seeded by ``seed``) is the one a learner
+would see. ``climate`` applies to the thermal task only. Steps per second count the
+time spent inside ``env.step`` only, resets excluded.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import os
+import sys
+import time
+from typing import Optional, Sequence
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+import neural_homeostat  # noqa: E402
+
+_DEFAULTS = {"task": "thermal", "climate": "random", "episodes": "10", "seed": "0",
+             "max_steps": "100000", "reward": "shaped"}
+"""Arguments and their defaults; ``max_steps`` caps an episode, in control steps."""
+
+
+@dataclasses.dataclass
+class Episode:
+    """One random-policy episode."""
+
+    task: str
+    climate: str
+    """The configured climate (``-`` for a task without one)."""
+    steps: int
+    """Control steps until the episode ended (or ``max_steps``)."""
+    cause: str
+    """``viability:<variable>``, ``physics``, or ``cap`` (reached ``max_steps``)."""
+    seconds: float
+    """Wall-clock time spent in ``env.step``, in seconds."""
+    weather: str = "-"
+    """The episode's drawn weather (thermal), else ``-``."""
+
+
+def parse_args(argv: Sequence[str]) -> dict[str, str]:
+    """``key=value`` strings over :data:`_DEFAULTS`; an unknown key exits with a message."""
+    args = dict(_DEFAULTS)
+    for item in argv:
+        key, sep, value = item.partition("=")
+        if not sep or key not in _DEFAULTS:
+            raise SystemExit(f"bad argument {item!r}; use key=value with key in "
+                             f"{sorted(_DEFAULTS)}")
+        args[key] = value
+    return args
+
+
+def _cause(env, max_steps: int, steps: int) -> str:
+    task = env.task
+    if task.termination_cause is None:
+        return "cap" if steps >= max_steps else "time_limit"
+    if task.termination_cause != "viability":
+        return task.termination_cause
+    x = np.abs(task.interoception)
+    over = [n for n, v in zip(task.config.interoception_names, x)
+            if v > task.config.viability_bound]
+    return "viability:" + "+".join(over)
+
+
+def run_episode(env, rng: np.random.RandomState, max_steps: int, task: str,
+                climate: str) -> Episode:
+    """Runs one episode of uniformly random actions; returns its summary."""
+    spec = env.action_spec()
+    env.reset()
+    weather = getattr(env.task, "climate", "-")
+    steps, seconds = 0, 0.0
+    while steps < max_steps:
+        action = rng.uniform(spec.minimum, spec.maximum)
+        start = time.perf_counter()
+        ts = env.step(action)
+        seconds += time.perf_counter() - start
+        steps += 1
+        if ts.last():
+            break
+    return Episode(task, climate, steps, _cause(env, max_steps, steps), seconds, weather)
+
+
+def summarise(episodes: Sequence[Episode]) -> str:
+    """One line: length mean/min/max, causes and steps per second."""
+    steps = np.array([e.steps for e in episodes])
+    causes: dict[str, int] = {}
+    for e in episodes:
+        causes[e.cause] = causes.get(e.cause, 0) + 1
+    rate = steps.sum() / max(sum(e.seconds for e in episodes), 1e-12)
+    head = episodes[0]
+    return (f"{head.task:8s} climate={head.climate:7s} episodes={len(episodes):3d}  "
+            f"steps mean={steps.mean():8.1f} min={steps.min():6d} max={steps.max():6d}  "
+            f"{rate:6.0f} steps/s  causes={causes}")
+
+
+def main(argv: Optional[Sequence[str]] = None) -> list[Episode]:
+    """Runs every (task, climate) combination and prints the summaries."""
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    tasks = args["task"].split(",")
+    climates = args["climate"].split(",")
+    n_episodes, seed, max_steps = (int(args["episodes"]), int(args["seed"]),
+                                   int(args["max_steps"]))
+    runs = []
+    for task, climate in itertools.product(tasks, climates):
+        if task != "thermal":
+            climate = "-"
+        if (task, climate) not in runs:
+            runs.append((task, climate))
+    results: list[Episode] = []
+    with tqdm(total=len(runs) * n_episodes, unit="episode") as bar:
+        for task, climate in runs:
+            overrides = {} if climate == "-" else {"climate": climate}
+            env = neural_homeostat.load(task, reward=args["reward"], seed=seed,
+                                        **overrides)
+            rng = np.random.RandomState(seed)
+            for i in range(n_episodes):
+                bar.set_description(f"{task}/{climate}")
+                ep = run_episode(env, rng, max_steps, task, climate)
+                results.append(ep)
+                tqdm.write(f"{task}/{climate} episode {i}: {ep.steps} steps, "
+                           f"{ep.cause}, weather {ep.weather}, "
+                           f"{ep.steps / max(ep.seconds, 1e-12):.0f} steps/s")
+                bar.update()
+            env.close()
+    print("summary:")
+    for task, climate in runs:
+        print("  " + summarise([e for e in results
+                                if e.task == task and e.climate == climate]))
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,22 @@
+"""The random-policy survival script runs end to end and refuses bad arguments."""
+
+from __future__ import annotations
+
+import pytest
+
+from neural_homeostat.experiments import random_policy
+
+
+def test_random_policy_runs_every_task_and_climate_combination_once(capsys):
+    episodes = random_policy.main(["task=thermal,trp", "climate=cloudy,sunny",
+                                   "episodes=1", "max_steps=5", "seed=3"])
+    runs = [(e.task, e.climate) for e in episodes]
+    assert runs == [("thermal", "cloudy"), ("thermal", "sunny"), ("trp", "-")]
+    assert all(e.steps == 5 and e.cause == "cap" for e in episodes)
+    assert [e.weather for e in episodes[:2]] == ["cloudy", "sunny"]
+    assert capsys.readouterr().out.count("steps/s") >= 3
+
+
+def test_random_policy_rejects_an_unknown_argument():
+    with pytest.raises(SystemExit, match="episode=3"):
+        random_policy.main(["episode=3"])
