@@ -33,7 +33,9 @@ def parse_args(schema: type[T], argv: Sequence[str]) -> T:
                                  OmegaConf.from_dotlist(list(argv)))
         return OmegaConf.to_object(merged)
     except OmegaConfBaseException as e:
-        raise UsageError(str(e).splitlines()[0]) from None
+        key = getattr(e, "full_key", None)
+        first = str(e).splitlines()[0]
+        raise UsageError(f"{key}: {first}" if key else first) from None
 
 
 def run_main(main, argv: Sequence[str] | None = None) -> int:

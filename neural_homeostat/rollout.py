@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import sys
-from typing import Callable, Optional, Sequence
+from typing import Any, Callable, Dict, Optional, Sequence
 
 import numpy as np
 
@@ -38,6 +38,8 @@ class RolloutConfig:
     """Seed of the environment and of the random policy."""
     reward: str = "shaped"
     """Reward definition (only changes the recorded reward)."""
+    options: Dict[str, Any] = dataclasses.field(default_factory=dict)
+    """Task config overrides, e.g. options.climate=sunny or options.n_blue=14."""
     out: str = "trace.npz"
     """Where the trace is written (.npz)."""
     video: Optional[str] = None
@@ -75,7 +77,7 @@ def rollout(cfg: RolloutConfig) -> dict[str, np.ndarray]:
 
     if cfg.steps < 1:
         raise UsageError(f"steps must be >= 1, got {cfg.steps}")
-    env = nh.load(cfg.task, reward=cfg.reward, seed=cfg.seed)
+    env = nh.load(cfg.task, reward=cfg.reward, seed=cfg.seed, **cfg.options)
     task = env.task
     policy = make_policy(cfg, env)
     if cfg.video:
