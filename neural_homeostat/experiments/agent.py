@@ -1,0 +1,259 @@
+"""A trained agent read back from a run: its policy, and the environment it was trained in.
+
+``load_agent(path)`` accepts a checkpoint file (``<run>/checkpoints/last.pt`` or an
+``iter_NNNNN.pt``), a run directory or its ``checkpoints/`` folder. The returned
+:class:`Agent` rebuilds the task, reward and networks from the resolved config stored
+in the checkpoint, so an experiment runs the policy in the world it learned in; the
+experiment may change a few task fields (e.g. ``n_red=6`` for the clamping trials)
+that leave the observation's size alone. An agent of another task, or whose policy
+reads another number of observation values than its environment gives, is refused
+with an :class:`AgentError` that says which.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import Transform, TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from neural_homeostat.envs.factory import make_env
+from neural_homeostat.homeostasis.rewards import RewardConfig
+from neural_homeostat.registry import make_config
+from neural_homeostat.training import checkpoint as ckpt
+from neural_homeostat.training.config import (ENV_SCHEMAS, RewardSchema, reward_config,
+                                              task_overrides)
+from neural_homeostat.training.factories import make_models
+
+EXPLORATION = {"random": ExplorationType.RANDOM, "mean": ExplorationType.DETERMINISTIC,
+               "mode": ExplorationType.MODE}
+"""How the policy picks actions: ``random`` samples the Beta (the paper's test runs),
+``mean`` takes its mean, ``mode`` its mode."""
+
+
+class AgentError(ValueError):
+    """A checkpoint that cannot drive the requested experiment (one-line message)."""
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """The checkpoint file behind ``path`` (a file, a run directory or its checkpoints/)."""
+    path = Path(path)
+    if path.is_file():
+        return path
+    if path.is_dir():
+        for candidate in (ckpt.checkpoint_dir(path) / ckpt.LAST, path / ckpt.LAST):
+            if candidate.is_file():
+                return candidate
+        raise AgentError(f"no checkpoint in {path} (expected "
+                         f"{ckpt.checkpoint_dir(path) / ckpt.LAST})")
+    raise AgentError(f"no such checkpoint or run directory: {path}")
+
+
+def exploration_type(name: str) -> ExplorationType:
+    if name not in EXPLORATION:
+        raise AgentError(f"unknown exploration {name!r}; choose one of "
+                         f"{sorted(EXPLORATION)}")
+    return EXPLORATION[name]
+
+
+class ExplorationPolicy(TensorDictModuleBase):
+    """The actor acting under a fixed exploration type, whatever the caller's context."""
+
+    def __init__(self, actor: TensorDictModuleBase, exploration: str = "random") -> None:
+        super().__init__()
+        self.actor = actor
+        self.kind = exploration_type(exploration)
+        self.in_keys = list(actor.in_keys)
+        self.out_keys = list(actor.out_keys)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        with set_exploration_type(self.kind):
+            return self.actor(tensordict)
+
+
+def _policy_sizes(actor_state: Mapping[str, torch.Tensor]) -> tuple[int, int]:
+    """(observation size, action size) of a stored policy: the columns of its first
+    weight matrix and the rows of its alpha head."""
+    matrices = [(k, v) for k, v in actor_state.items()
+                if isinstance(v, torch.Tensor) and v.ndim == 2]
+    heads = [v for k, v in matrices if k.endswith("alpha_head.weight")]
+    if not matrices or not heads:
+        raise AgentError("the checkpoint's actor is not a Beta policy network")
+    return int(matrices[0][1].shape[1]), int(heads[0].shape[0])
+
+
+@dataclasses.dataclass
+class Agent:
+    """A trained policy and the environment configuration of its run."""
+
+    actor: TensorDictModuleBase
+    """The Beta actor: reads ``"observation"``, writes ``"action"`` in [0, 1]."""
+    task: str
+    """Task name: ``trp`` or ``thermal``."""
+    reward: RewardConfig
+    """The run's reward (death semantics included)."""
+    task_overrides: dict[str, Any]
+    """Task fields of the run that differ from the task's defaults."""
+    task_config: Any
+    """The run's task config dataclass (``TRPConfig`` or ``ThermalConfig``)."""
+    obs_dim: int
+    action_dim: int
+    source: Path
+    """The checkpoint file."""
+    iteration: int
+    """PPO iterations completed when the checkpoint was written."""
+    config: dict[str, Any]
+    """The run's whole resolved config."""
+
+    @property
+    def name(self) -> str:
+        """A short label: the run directory's name."""
+        parent = self.source.parent
+        run = parent.parent if parent.name == "checkpoints" else parent
+        return run.name
+
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        return tuple(self.task_config.food_kinds)
+
+    @property
+    def interoception_names(self) -> tuple[str, ...]:
+        return tuple(self.task_config.interoception_names)
+
+    @property
+    def n_intero(self) -> int:
+        return len(self.task_config.interoception_names)
+
+    def make_env(self, num_envs: int, seed: int, max_episode_steps: int | None = None,
+                 transforms: Sequence[Transform] = (), **overrides: Any
+                 ) -> TransformedEnv:
+        """A batched env of the agent's task (actions in [0, 1]) with ``transforms``.
+
+        ``overrides`` change task fields for this experiment; one that changes the
+        observation's size is refused.
+        """
+        fields = {**self.task_overrides, **overrides}
+        env = make_env(self.task, self.reward, num_envs=num_envs, seed=seed,
+                       max_episode_steps=max_episode_steps, task_overrides=fields,
+                       backend="batched")
+        size = int(env.observation_spec["observation"].shape[-1])
+        actions = int(env.action_spec.shape[-1])
+        if size != self.obs_dim or actions != self.action_dim:
+            env.close()
+            raise AgentError(f"{self.source}: the policy reads {self.obs_dim} observation "
+                             f"values and acts on {self.action_dim}, but the {self.task} "
+                             f"environment with {overrides or 'its config'} has {size} "
+                             f"and {actions}")
+        for t in transforms:
+            env.append_transform(t)
+        env.set_seed(seed)
+        return env
+
+    def policy(self, exploration: str = "random") -> ExplorationPolicy:
+        """The actor as a TensorDict module acting with ``exploration``."""
+        return ExplorationPolicy(self.actor, exploration)
+
+    def composer_policy(self, seed: int = 0, exploration: str = "random"
+                        ) -> Callable[[Mapping[str, np.ndarray]], np.ndarray]:
+        """A function from a composer observation dict to an action in [-1, 1].
+
+        Samples draw from a torch generator state of their own, seeded by ``seed``, so
+        the caller's global random state is left alone.
+        """
+        kind = exploration_type(exploration)
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            state = [torch.get_rng_state()]
+        actor, obs_dim, source = self.actor, self.obs_dim, self.source
+
+        @torch.no_grad()
+        def act(observation: Mapping[str, np.ndarray]) -> np.ndarray:
+            obs = np.asarray(observation["observation"], dtype=np.float32).reshape(-1)
+            if obs.shape[0] != obs_dim:
+                raise AgentError(f"{source}: the policy reads {obs_dim} observation "
+                                 f"values, this environment gives {obs.shape[0]}")
+            with torch.random.fork_rng(devices=[]):
+                torch.set_rng_state(state[0])
+                with set_exploration_type(kind):
+                    td = actor(TensorDict({"observation": torch.from_numpy(obs)}, []))
+                state[0] = torch.get_rng_state()
+            return 2.0 * td["action"].double().numpy() - 1.0
+
+        return act
+
+
+def load_agent(path: str | Path, task: str | None = None) -> Agent:
+    """Reads a trained agent from a checkpoint file or a run directory.
+
+    Args:
+      path: ``<run>``, ``<run>/checkpoints`` or a checkpoint file.
+      task: the task the caller needs (``trp``, ``thermal``); None accepts either.
+
+    Raises:
+      AgentError: no checkpoint there, an unreadable one, one trained on another task,
+        or one whose policy does not fit its own environment's observation.
+    """
+    source = resolve_checkpoint(path)
+    try:
+        state = ckpt.load(source)
+    except ckpt.CheckpointError as err:
+        raise AgentError(str(err)) from None
+    config = state["config"]
+    env_node = config.get("env") or {}
+    trained_on = env_node.get("name")
+    if trained_on not in ENV_SCHEMAS:
+        raise AgentError(f"{source}: unknown task {trained_on!r} in the checkpoint's config")
+    if task is not None and task != trained_on:
+        raise AgentError(f"{source} is an agent of the {trained_on!r} task, not of "
+                         f"{task!r}")
+    try:
+        env_cfg = OmegaConf.merge(OmegaConf.structured(ENV_SCHEMAS[trained_on]), env_node)
+        overrides = task_overrides(env_cfg)
+        task_config = make_config(trained_on, **overrides)
+        reward = reward_config(OmegaConf.merge(OmegaConf.structured(RewardSchema),
+                                               config["reward"]))
+    except Exception as err:  # OmegaConf and the task config raise several types
+        raise AgentError(f"{source}: the checkpoint's config does not describe a task "
+                         f"({str(err).splitlines()[0]})") from None
+    obs_dim = (27 + len(task_config.food_kinds) * task_config.sensor_bins
+               + len(task_config.interoception_names))
+    reads, action_dim = _policy_sizes(state["actor"])
+    if reads != obs_dim:
+        raise AgentError(f"{source}: the policy reads {reads} observation values but the "
+                         f"{trained_on} task of its config gives {obs_dim}; the checkpoint "
+                         f"does not belong to this config")
+    actor, _ = make_models(OmegaConf.create(config["agent"]), obs_dim, action_dim,
+                           torch.device("cpu"))
+    try:
+        actor.load_state_dict(state["actor"])
+    except RuntimeError as err:
+        raise AgentError(f"{source}: the stored policy does not fit the networks of its "
+                         f"config ({str(err).splitlines()[0]})") from None
+    actor.eval()
+    return Agent(actor=actor, task=trained_on, reward=reward, task_overrides=overrides,
+                 task_config=task_config, obs_dim=obs_dim, action_dim=action_dim,
+                 source=source, iteration=int(state["iteration"]), config=config)
+
+
+def load_agents(paths: str | Sequence[str], task: str | None = None) -> list[Agent]:
+    """Several agents (a comma-separated string or a list); all of one task."""
+    if isinstance(paths, str):
+        paths = [p for p in paths.split(",") if p.strip()]
+    if not paths:
+        raise AgentError("no agent given: run=PATH[,PATH...]")
+    agents = [load_agent(p.strip(), task=task) for p in paths]
+    tasks = sorted({a.task for a in agents})
+    if len(tasks) > 1:
+        raise AgentError(f"the agents belong to different tasks ({', '.join(tasks)})")
+    return agents
+
+
+__all__ = ["Agent", "AgentError", "EXPLORATION", "ExplorationPolicy", "exploration_type",
+           "load_agent", "load_agents", "resolve_checkpoint"]
