@@ -1,0 +1,172 @@
+"""Small factories the training loop is written over: env, models, loss, collector.
+
+Each reads its own part of the config; none hides a number of its own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import Any, Callable, Mapping
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType
+from torchrl.objectives.value import GAE
+
+from neural_homeostat.agents import ClipKLPPOLoss, make_actor, make_critic
+from neural_homeostat.envs.factory import make_env
+from neural_homeostat.homeostasis.rewards import RewardConfig
+from neural_homeostat.training.config import (ConfigError, reward_config, task_config,
+                                              task_overrides)
+
+EnvFn = Callable[[int, int, "int | None"], EnvBase]
+"""``env_fn(num_envs, seed, max_episode_steps)`` -> a batched env, actions in [0, 1]."""
+
+
+def pick_device(name: str) -> torch.device:
+    """``auto`` -> cuda when available, else cpu; ``cuda`` must be available."""
+    name = str(name)
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("device=cuda but CUDA is not available here; "
+                          "use device=auto or device=cpu")
+    return torch.device(name)
+
+
+def build_env(num_envs: int, seed: int, max_episode_steps: int | None, *, task: str,
+              reward: RewardConfig, overrides: Mapping[str, Any],
+              backend: str) -> EnvBase:
+    """One batched environment of ``num_envs`` copies (module level, so it pickles)."""
+    return make_env(task, reward, num_envs=num_envs, seed=seed,
+                    max_episode_steps=max_episode_steps, task_overrides=dict(overrides),
+                    backend=backend, device="cpu")
+
+
+def env_maker(cfg: DictConfig) -> EnvFn:
+    """The env factory of a run: task, reward and backend fixed by ``cfg``."""
+    return functools.partial(build_env, task=task_config(cfg.env).name,
+                             reward=reward_config(cfg.reward),
+                             overrides=task_overrides(cfg.env),
+                             backend=str(cfg.env.backend))
+
+
+def make_models(agent: DictConfig, obs_dim: int, action_dim: int,
+                device: torch.device) -> tuple[ProbabilisticTensorDictSequential,
+                                               TensorDictModule]:
+    """The Beta actor and the separate critic (SPEC 5) on ``device``."""
+    hidden = tuple(int(w) for w in agent.hidden)
+    actor = make_actor(obs_dim, action_dim, hidden=hidden, activation=agent.activation,
+                       head_gain=agent.head_gain)
+    critic = make_critic(obs_dim, hidden=hidden, activation=agent.activation)
+    return actor.to(device), critic.to(device)
+
+
+def make_loss(agent: DictConfig, actor, critic) -> ClipKLPPOLoss:
+    """Clipped surrogate + clipped value loss + entropy bonus + KL penalty."""
+    return ClipKLPPOLoss(actor, critic, clip_epsilon=agent.clip_epsilon,
+                         critic_coeff=agent.critic_coeff, clip_value=agent.clip_value,
+                         entropy_coeff=agent.entropy_coeff, kl_coeff=agent.kl_coeff,
+                         loss_critic_type=agent.loss_critic_type)
+
+
+def make_gae(agent: DictConfig, critic) -> GAE:
+    """GAE over a whole batch; bootstraps unless ``("next", "terminated")``."""
+    return GAE(gamma=agent.gamma, lmbda=agent.lmbda, value_network=critic,
+               average_gae=False)
+
+
+def make_optimizer(agent: DictConfig, params) -> torch.optim.Adam:
+    """One Adam over actor and critic; the learning rate is set every iteration."""
+    return torch.optim.Adam(params, lr=agent.lr, eps=agent.adam_eps)
+
+
+@dataclasses.dataclass
+class Learner:
+    """What the update changes: the networks, their loss, GAE and the optimiser."""
+
+    actor: ProbabilisticTensorDictSequential
+    critic: TensorDictModule
+    loss: ClipKLPPOLoss
+    gae: GAE
+    optimizer: torch.optim.Adam
+    params: list
+    """Actor and critic parameters together (the optimiser's and the clipping's)."""
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+                "optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.optimizer.load_state_dict(state["optimizer"])
+
+    def set_lr(self, lr: float) -> None:
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+
+
+def make_learner(agent: DictConfig, obs_dim: int, action_dim: int,
+                 device: torch.device) -> Learner:
+    """Models, loss, GAE and optimiser of one run (seed torch before calling)."""
+    actor, critic = make_models(agent, obs_dim, action_dim, device)
+    params = list(actor.parameters()) + list(critic.parameters())
+    return Learner(actor=actor, critic=critic, loss=make_loss(agent, actor, critic),
+                   gae=make_gae(agent, critic), optimizer=make_optimizer(agent, params),
+                   params=params)
+
+
+def env_sizes(env_fn: EnvFn) -> tuple[int, int]:
+    """(observation size, action size) of the run's environment.
+
+    Raises:
+      ConfigError: the environment cannot be built from the config.
+    """
+    try:
+        probe = env_fn(1, 0, None)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"env: {err}") from None
+    sizes = (int(probe.observation_spec["observation"].shape[-1]),
+             int(probe.action_spec.shape[-1]))
+    probe.close()
+    return sizes
+
+
+def worker_seeds(seed: int, workers: int) -> list[int]:
+    """Independent environment seeds of the collector's workers."""
+    return [int(s.generate_state(1)[0] & 0x7FFFFFFF)
+            for s in np.random.SeedSequence(int(seed)).spawn(workers)]
+
+
+def make_collector(collector: DictConfig, env_fn: EnvFn, policy,
+                   device: torch.device, seed: int):
+    """Collects ``frames_per_batch`` steps per call to ``next()``.
+
+    With ``workers`` <= 1, one :class:`~torchrl.collectors.Collector` in this process
+    steps a batched env of ``num_envs``; otherwise a
+    :class:`~torchrl.collectors.MultiSyncCollector` runs ``workers`` processes, each
+    with ``num_envs / workers`` environments, and concatenates their batches along the
+    environment axis. Batches have shape ``[num_envs, frames_per_batch / num_envs]``.
+    """
+    common = dict(frames_per_batch=int(collector.frames_per_batch), total_frames=-1,
+                  env_device="cpu", policy_device=device, storing_device=device,
+                  exploration_type=ExplorationType.RANDOM, split_trajs=False,
+                  auto_register_policy_transforms=False)
+    cap = collector.max_episode_steps
+    if collector.workers <= 1:
+        return Collector(env_fn(int(collector.num_envs), seed, cap), policy, **common)
+    per_worker = int(collector.num_envs) // int(collector.workers)
+    fns = [functools.partial(env_fn, per_worker, s, cap)
+           for s in worker_seeds(seed, int(collector.workers))]
+    return MultiSyncCollector(fns, policy, cat_results=0, **common)
+
+
+__all__ = ["EnvFn", "Learner", "build_env", "env_maker", "env_sizes", "make_collector",
+           "make_gae", "make_learner", "make_loss", "make_models", "make_optimizer",
+           "pick_device", "worker_seeds"]

@@ -1,0 +1,62 @@
+"""Checkpoints round-trip, and a missing or damaged one is a clear error."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+import torch
+
+from neural_homeostat.training import checkpoint as ckpt
+
+
+def payload() -> dict:
+    net = torch.nn.Linear(3, 2)
+    opt = torch.optim.Adam(net.parameters(), eps=1e-5)
+    return {"iteration": 4, "frames": 1024, "actor": net.state_dict(),
+            "critic": net.state_dict(), "optimizer": opt.state_dict(),
+            "counters": {"deaths": 3, "physics_errors": 1, "episodes": 4},
+            "rng": ckpt.rng_state(), "seeds": {"seed": 0}, "config": {"seed": 0}}
+
+
+def test_a_checkpoint_round_trips(tmp_path):
+    saved = payload()
+    path = ckpt.save(tmp_path / "checkpoints" / ckpt.LAST, saved)
+    loaded = ckpt.load(path)
+    assert loaded["iteration"] == 4 and loaded["counters"] == saved["counters"]
+    for key, value in saved["actor"].items():
+        assert torch.equal(loaded["actor"][key], value)
+
+
+def test_saving_leaves_no_temporary_file(tmp_path):
+    ckpt.save(tmp_path / ckpt.LAST, payload())
+    assert [p.name for p in tmp_path.iterdir()] == [ckpt.LAST]
+
+
+def test_the_generator_states_round_trip(tmp_path):
+    ckpt.save(tmp_path / ckpt.LAST, payload())
+    expected = (torch.rand(3), np.random.rand(3), random.random())
+    ckpt.set_rng_state(ckpt.load(tmp_path / ckpt.LAST)["rng"])
+    again = (torch.rand(3), np.random.rand(3), random.random())
+    assert torch.equal(expected[0], again[0])
+    assert np.array_equal(expected[1], again[1]) and expected[2] == again[2]
+
+
+def test_a_missing_checkpoint_is_a_clear_error(tmp_path):
+    with pytest.raises(ckpt.CheckpointError, match="no checkpoint at .*last.pt"):
+        ckpt.load(tmp_path / ckpt.LAST)
+
+
+def test_a_truncated_checkpoint_is_a_clear_error(tmp_path):
+    path = ckpt.save(tmp_path / ckpt.LAST, payload())
+    path.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(ckpt.CheckpointError, match="corrupt or unreadable"):
+        ckpt.load(path)
+
+
+def test_a_file_that_is_not_a_checkpoint_is_a_clear_error(tmp_path):
+    path = tmp_path / ckpt.LAST
+    torch.save({"weights": torch.zeros(2)}, path)
+    with pytest.raises(ckpt.CheckpointError, match="not a neural_homeostat checkpoint"):
+        ckpt.load(path)

@@ -1,0 +1,247 @@
+"""Tiny real training runs (experiment=tiny): files, schedule, death counts, resume."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import time
+
+import pandas as pd
+import pytest
+import torch
+
+from neural_homeostat.homeostasis.rewards import PAPER_REWARDS
+from neural_homeostat.training import (CheckpointError, ConfigError, TrainingInterrupted,
+                                       train)
+from neural_homeostat.training import checkpoint as ckpt
+from neural_homeostat.training import loop
+from neural_homeostat.training.metrics import columns
+
+TIMING = ("train/fps", "train/time_collect_s", "train/time_update_s")
+
+
+def learned(run_dir) -> pd.DataFrame:
+    """metrics.csv without the wall-clock columns."""
+    return pd.read_csv(run_dir / "metrics.csv").drop(columns=list(TIMING))
+
+
+def parameters(run_dir) -> dict[str, torch.Tensor]:
+    state = ckpt.load(run_dir / "checkpoints" / ckpt.LAST)
+    return {f"{net}.{k}": v for net in ("actor", "critic") for k, v in state[net].items()}
+
+
+def interrupt_at(monkeypatch, iteration: int) -> None:
+    """Ctrl-C at the start of ``iteration`` (0-based), as a user would press it."""
+    real = loop.linear_lr
+
+    def lr(k, *args):
+        if k == iteration:
+            raise KeyboardInterrupt
+        return real(k, *args)
+    monkeypatch.setattr(loop, "linear_lr", lr)
+
+
+@pytest.mark.parametrize("reward", sorted(PAPER_REWARDS))
+def test_a_two_iteration_run_writes_metrics_checkpoints_and_a_summary(
+        compose_config, tmp_path, reward):
+    cfg = compose_config(f"reward={reward}")
+    summary = train(cfg, tmp_path)
+    metrics = pd.read_csv(tmp_path / "metrics.csv")
+    assert tuple(metrics.columns) == columns(("blue", "red"))
+    assert list(metrics["iteration"]) == [1, 2]
+    assert list(metrics["frames"]) == [256, 512]
+    assert metrics["loss/total"].notna().all()
+    assert metrics["eval/length_mean"].notna().all()
+    state = ckpt.load(tmp_path / "checkpoints" / "last.pt")
+    assert state["iteration"] == 2 and state["frames"] == 512
+    assert (tmp_path / "checkpoints" / "iter_00002.pt").is_file()
+    assert json.loads((tmp_path / "summary.json").read_text()) == summary
+    assert summary["reward"] == reward and len(summary["episodes"]) == 2
+    assert (tmp_path / "config.yaml").is_file()
+    assert (tmp_path / "torchrl" / "scalars" / "train" / "lr.csv").is_file()
+
+
+@pytest.mark.parametrize("overrides, kinds", [
+    (("env=thermal",), ("green",)),
+    (("env.backend=composer", "env.nutrient_decay=0.03"), ("blue", "red")),
+])
+def test_the_thermal_task_and_the_composer_backend_train_too(compose_config, tmp_path,
+                                                             overrides, kinds):
+    summary = train(compose_config(*overrides), tmp_path)
+    assert tuple(pd.read_csv(tmp_path / "metrics.csv").columns) == columns(kinds)
+    assert set(summary["episodes"][0]["eaten"]) == set(kinds)
+
+
+def test_the_learning_rate_reaches_lr_final_at_the_last_iteration(compose_config,
+                                                                   tmp_path):
+    train(compose_config("iterations=3", "eval.interval=10"), tmp_path)
+    lr = pd.read_csv(tmp_path / "metrics.csv")["train/lr"]
+    assert lr.iloc[0] == 3e-4 and lr.iloc[-1] == 1e-5
+
+
+def test_evaluations_happen_every_interval_and_after_the_last_iteration(compose_config,
+                                                                        tmp_path):
+    train(compose_config("iterations=3", "eval.interval=2"), tmp_path)
+    evaluated = pd.read_csv(tmp_path / "metrics.csv")["eval/length_mean"].notna()
+    assert list(evaluated) == [False, True, True]
+
+
+def test_deaths_are_counted_and_accumulate(compose_config, tmp_path):
+    # Nutrients fall by 0.03 a step, so every episode dies within 40 steps.
+    train(compose_config("env.nutrient_decay=0.03", "reward=cartpole"), tmp_path)
+    m = pd.read_csv(tmp_path / "metrics.csv")
+    assert (m["train/deaths"] > 0).all()
+    assert list(m["train/deaths_cumulative"]) == list(m["train/deaths"].cumsum())
+    assert m["train/episode_length_mean"].between(25, 45).all()
+    assert (m["train/physics_errors_cumulative"] == 0).all()
+    assert (m["eval/deaths"] == 2).all()
+
+
+def test_the_same_config_and_seed_give_the_same_metrics(compose_config, tmp_path):
+    cfg = compose_config("env.nutrient_decay=0.03")
+    train(cfg, tmp_path / "a")
+    train(cfg, tmp_path / "b")
+    pd.testing.assert_frame_equal(learned(tmp_path / "a"), learned(tmp_path / "b"))
+
+
+def test_another_seed_gives_other_metrics(compose_config, tmp_path):
+    train(compose_config("seed=0"), tmp_path / "a")
+    train(compose_config("seed=1"), tmp_path / "b")
+    assert not learned(tmp_path / "a").equals(learned(tmp_path / "b"))
+
+
+def test_ctrl_c_checkpoints_the_last_completed_iteration(compose_config, tmp_path,
+                                                         monkeypatch):
+    interrupt_at(monkeypatch, 1)
+    with pytest.raises(TrainingInterrupted, match="resume="):
+        train(compose_config("iterations=3"), tmp_path)
+    assert ckpt.load(tmp_path / "checkpoints" / "last.pt")["iteration"] == 1
+    assert list(pd.read_csv(tmp_path / "metrics.csv")["iteration"]) == [1]
+
+
+def test_a_ctrl_c_that_a_library_turns_into_another_error_still_stops_cleanly(
+        compose_config, tmp_path, monkeypatch):
+    real = loop.ppo_update
+
+    def update(*args, **kwargs):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)  # a real Ctrl-C, in the update
+            time.sleep(1.0)
+        except KeyboardInterrupt:
+            # What TorchRL's loss does with it inside one of its context managers.
+            raise RuntimeError("Converting a tensordict to boolean value is not "
+                               "permitted")
+        return real(*args, **kwargs)
+    monkeypatch.setattr(loop, "ppo_update", update)
+    with pytest.raises(TrainingInterrupted, match="checkpoint of iteration 0"):
+        train(compose_config(), tmp_path)
+    assert ckpt.load(tmp_path / "checkpoints" / "last.pt")["iteration"] == 0
+
+
+def test_another_error_is_not_taken_for_a_ctrl_c(compose_config, tmp_path, monkeypatch):
+    def update(*args, **kwargs):
+        raise RuntimeError("boom")
+    monkeypatch.setattr(loop, "ppo_update", update)
+    with pytest.raises(RuntimeError, match="boom"):
+        train(compose_config(), tmp_path)
+
+
+def test_a_resumed_run_repeats_an_uninterrupted_one_exactly(compose_config, tmp_path,
+                                                            monkeypatch):
+    overrides = ("iterations=3", "collector.reset_each_iteration=true",
+                 "env.nutrient_decay=0.03")
+    train(compose_config(*overrides), tmp_path / "straight")
+    interrupt_at(monkeypatch, 2)
+    with pytest.raises(TrainingInterrupted):
+        train(compose_config(*overrides), tmp_path / "resumed")
+    monkeypatch.undo()
+    train(compose_config(f"resume={tmp_path / 'resumed'}"), None)
+    a, b = parameters(tmp_path / "straight"), parameters(tmp_path / "resumed")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    pd.testing.assert_frame_equal(learned(tmp_path / "straight"),
+                                  learned(tmp_path / "resumed"))
+
+
+def test_resuming_continues_the_iteration_count(compose_config, tmp_path, monkeypatch):
+    interrupt_at(monkeypatch, 1)
+    with pytest.raises(TrainingInterrupted):
+        train(compose_config("iterations=3"), tmp_path)
+    monkeypatch.undo()
+    summary = train(compose_config(f"resume={tmp_path}"))
+    m = pd.read_csv(tmp_path / "metrics.csv")
+    assert list(m["iteration"]) == [1, 2, 3] and list(m["frames"]) == [256, 512, 768]
+    assert summary["iteration"] == 3
+    assert ckpt.load(tmp_path / "checkpoints" / "last.pt")["iteration"] == 3
+
+
+def test_a_resumed_run_uses_its_own_config(compose_config, tmp_path, monkeypatch):
+    interrupt_at(monkeypatch, 1)
+    with pytest.raises(TrainingInterrupted):
+        train(compose_config("iterations=3", "seed=5"), tmp_path)
+    monkeypatch.undo()
+    summary = train(compose_config(f"resume={tmp_path}", "seed=9", "iterations=2"))
+    assert summary["seed"] == 5 and summary["iteration"] == 3
+
+
+def test_a_checkpoint_from_before_a_new_key_resumes_with_its_default(
+        compose_config, tmp_path, monkeypatch):
+    interrupt_at(monkeypatch, 1)
+    with pytest.raises(TrainingInterrupted):
+        train(compose_config("iterations=2"), tmp_path)
+    monkeypatch.undo()
+    path = tmp_path / "checkpoints" / "last.pt"
+    state = ckpt.load(path)
+    del state["config"]["threads"]  # as if written before `threads` existed
+    ckpt.save(path, {k: v for k, v in state.items() if k != "format"})
+    assert train(compose_config(f"resume={tmp_path}"))["iteration"] == 2
+
+
+def test_a_checkpoint_whose_config_no_longer_fits_is_a_clear_error(
+        compose_config, tmp_path, monkeypatch):
+    interrupt_at(monkeypatch, 1)
+    with pytest.raises(TrainingInterrupted):
+        train(compose_config("iterations=2"), tmp_path)
+    monkeypatch.undo()
+    path = tmp_path / "checkpoints" / "last.pt"
+    state = ckpt.load(path)
+    state["config"]["agent"]["gae_mode"] = "old"  # a key this version does not know
+    ckpt.save(path, {k: v for k, v in state.items() if k != "format"})
+    with pytest.raises(CheckpointError, match="does not fit this version"):
+        train(compose_config(f"resume={tmp_path}"))
+
+
+def test_resuming_a_run_without_a_checkpoint_is_a_clear_error(compose_config, tmp_path):
+    with pytest.raises(CheckpointError, match="no checkpoint at"):
+        train(compose_config(f"resume={tmp_path}"))
+
+
+def test_resuming_from_a_corrupt_checkpoint_is_a_clear_error(compose_config, tmp_path):
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "last.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        train(compose_config(f"resume={tmp_path}"))
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA is available here")
+def test_device_cuda_without_cuda_is_a_clear_error(compose_config, tmp_path):
+    with pytest.raises(ConfigError, match="CUDA is not available"):
+        train(compose_config("device=cuda"), tmp_path)
+
+
+def test_tensorboard_without_its_package_is_a_clear_error(compose_config, tmp_path):
+    try:
+        import tensorboard  # noqa: F401
+        pytest.skip("tensorboard is installed")
+    except ImportError:
+        pass
+    with pytest.raises(ConfigError, match="tensorboard package"):
+        train(compose_config("logger.tensorboard=true"), tmp_path)
+
+
+def test_workers_collect_with_a_multi_process_collector(compose_config, tmp_path):
+    summary = train(compose_config("collector.workers=2", "iterations=1"), tmp_path)
+    m = pd.read_csv(tmp_path / "metrics.csv")
+    assert list(m["frames"]) == [256] and not math.isnan(m["loss/total"].iloc[0])
+    assert summary["iteration"] == 1

@@ -1,0 +1,52 @@
+"""Train a homeostatic PPO agent: ``python train.py [group=option ...] [key=value ...]``.
+
+    python train.py experiment=quick                   # about 10 minutes on a laptop
+    python train.py -m reward=shaped,biased,homeo,cartpole
+    python train.py resume=runs/2025-01-01/12-00-00_trp_shaped
+
+The config lives in ``conf/`` (see ``conf/config.yaml``); the loop in
+``neural_homeostat.training``. Errors in the config or the checkpoint end with one
+``error: ...`` line and exit status 2; Ctrl-C saves a checkpoint and exits with 130.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import warnings
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import hydra  # noqa: E402
+from hydra.core.hydra_config import HydraConfig  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+
+import neural_homeostat.envs.factory  # noqa: E402,F401  (its imports set warning filters)
+
+# TorchRL 0.14 announces deprecations of its own internals as its collectors import.
+warnings.filterwarnings("ignore",
+                        message=r"Creating \w+ which inherits from WeightUpdaterBase")
+
+from neural_homeostat.training import (CheckpointError, ConfigError,  # noqa: E402
+                                       TrainingInterrupted, register_configs, train)
+
+register_configs()
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="config")
+def main(cfg: DictConfig) -> dict:
+    try:
+        return train(cfg, run_dir=HydraConfig.get().runtime.output_dir)
+    except (ConfigError, CheckpointError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+    except TrainingInterrupted as err:
+        print(f"\n{err}", file=sys.stderr)
+        sys.exit(130)
+    except KeyboardInterrupt:  # before the first iteration, or a second Ctrl-C
+        print("\ninterrupted", file=sys.stderr)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()
