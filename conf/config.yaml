@@ -24,6 +24,7 @@ collector:
   workers: 0                 # 0/1: in-process Collector; n >= 2: MultiSyncCollector
   reset_each_iteration: false  # true: exact resume, but no episode outlives an iteration
   max_episode_steps: null    # no time limit in training
+  physics_threads: 0         # threads stepping physics per env batch; 0: auto (cores)
 
 logger:
   tensorboard: false

@@ -13,6 +13,7 @@ where they are, and the walker owns every degree of freedom of the model, so
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Mapping
 
 import mujoco
@@ -134,7 +135,10 @@ def register_body(task_name: str, body_cls: type) -> None:
 class BatchedHomeostatEnv(EnvBase):
     """``num_envs`` homeostatic tasks in one process, batch ``[num_envs]``.
 
-    Keys and semantics are those of :class:`ComposerHomeostatEnv`. Environments that end
+    Keys and semantics are those of :class:`ComposerHomeostatEnv`. With
+    ``physics_threads > 1`` the slots' ``mj_step`` calls run in that many threads
+    (MuJoCo releases the GIL), so one process can use several cores; results do not
+    depend on the thread count. Environments that end
     are reset through TorchRL's ``_reset`` mask; the others keep their state.
     Slot ``i`` draws from its own ``RandomState(slot_seeds[i])``, so a composer env
     seeded with ``slot_seeds[i]`` and given the same actions sees the same episode.
@@ -143,9 +147,11 @@ class BatchedHomeostatEnv(EnvBase):
     def __init__(self, task: str, reward: RewardConfig, num_envs: int = 1,
                  seed: int = 0, max_episode_steps: int | None = None,
                  task_overrides: Mapping[str, Any] | None = None,
-                 device: torch.device | str = "cpu") -> None:
+                 device: torch.device | str = "cpu", physics_threads: int = 1) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        if physics_threads < 1:
+            raise ValueError(f"physics_threads must be >= 1, got {physics_threads}")
         batch = torch.Size([num_envs])
         super().__init__(device=device, batch_size=batch)
         overrides = dict(task_overrides or {})
@@ -167,6 +173,10 @@ class BatchedHomeostatEnv(EnvBase):
             raise ValueError("the batched env needs a model whose only degrees of "
                              f"freedom are the walker's (nq={self._model.nq})")
         self.num_envs = num_envs
+        self.physics_threads = min(int(physics_threads), num_envs)
+        self._pool = (ThreadPoolExecutor(self.physics_threads,
+                                         thread_name_prefix="mj_step")
+                      if self.physics_threads > 1 else None)
         self.reward_config = reward
         self.death_is_terminal = bool(reward.death_is_terminal)
         self.max_episode_steps = max_episode_steps
@@ -197,6 +207,12 @@ class BatchedHomeostatEnv(EnvBase):
         self.action_spec = specs.action_spec(self.action_dim, batch, device)
         self.reward_spec = specs.reward_spec(batch, device)
         self.done_spec = specs.done_spec(batch, device)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        pool, self._pool = getattr(self, "_pool", None), None
+        if pool is not None:
+            pool.shutdown(wait=True)
+        super().close(raise_if_closed=raise_if_closed)
 
     # ------------------------------------------------------------------ seeding
     @staticmethod
@@ -291,12 +307,13 @@ class BatchedHomeostatEnv(EnvBase):
             specs.STEP_COUNT: torch.from_numpy(self._steps[:, None].copy()),
         }
 
-    def _step_physics(self, action: np.ndarray) -> np.ndarray:
-        """Steps every slot's physics; returns the mask of diverged slots."""
+    def _step_slots(self, lo: int, hi: int, motors: np.ndarray,
+                    diverged: np.ndarray) -> None:
+        """Steps slots ``lo..hi-1`` (``mj_step`` releases the GIL, so chunks can run in
+        threads: every slot owns its ``MjData`` and its rows of the arrays)."""
         model, substeps = self._model, self._cfg.physics.substeps
-        diverged = np.zeros(self.num_envs, dtype=bool)
-        motors = action[:, :self._n_motors]
-        for i, d in enumerate(self._data):
+        for i in range(lo, hi):
+            d = self._data[i]
             d.ctrl[:] = motors[i]
             mujoco.mj_step(model, d, substeps)
             self._qpos[i] = d.qpos
@@ -305,6 +322,19 @@ class BatchedHomeostatEnv(EnvBase):
             if (w[_PHYSICS_WARNINGS[0]].number or w[_PHYSICS_WARNINGS[1]].number
                     or w[_PHYSICS_WARNINGS[2]].number):
                 diverged[i] = True
+
+    def _step_physics(self, action: np.ndarray) -> np.ndarray:
+        """Steps every slot's physics; returns the mask of diverged slots."""
+        diverged = np.zeros(self.num_envs, dtype=bool)
+        motors = action[:, :self._n_motors]
+        if self._pool is None:
+            self._step_slots(0, self.num_envs, motors, diverged)
+        else:
+            bounds = np.linspace(0, self.num_envs, self.physics_threads + 1).astype(int)
+            futures = [self._pool.submit(self._step_slots, lo, hi, motors, diverged)
+                       for lo, hi in zip(bounds[:-1], bounds[1:]) if hi > lo]
+            for f in futures:
+                f.result()
         diverged |= ~(np.isfinite(self._qpos).all(1) & np.isfinite(self._qvel).all(1))
         return diverged
 

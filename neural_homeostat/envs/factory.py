@@ -13,7 +13,8 @@ from neural_homeostat.registry import load
 def make_base_env(task: str, reward: RewardConfig, num_envs: int = 1,
                   seed: int = 0, max_episode_steps: int | None = None,
                   task_overrides: Mapping[str, Any] | None = None,
-                  backend: str = "batched", device: str = "cpu") -> EnvBase:
+                  backend: str = "batched", device: str = "cpu",
+                  physics_threads: int = 1) -> EnvBase:
     """The environment in [-1, 1] action space, batch ``[num_envs]``.
 
     Args:
@@ -24,6 +25,7 @@ def make_base_env(task: str, reward: RewardConfig, num_envs: int = 1,
       max_episode_steps: cap on episode length (truncation), None for no cap.
       task_overrides: fields of the task's config (see ``neural_homeostat.load``).
       backend: "batched" (the fast path) or "composer" (composer's own step).
+      physics_threads: threads stepping the batched env's physics (batched only).
     """
     from neural_homeostat.envs.composer_env import ComposerHomeostatEnv
     overrides = dict(task_overrides or {})
@@ -40,17 +42,19 @@ def make_base_env(task: str, reward: RewardConfig, num_envs: int = 1,
         from neural_homeostat.envs.batched import BatchedHomeostatEnv
         return BatchedHomeostatEnv(task, reward, num_envs=num_envs, seed=seed,
                                    max_episode_steps=max_episode_steps,
-                                   task_overrides=overrides, device=device)
+                                   task_overrides=overrides, device=device,
+                                   physics_threads=physics_threads)
     raise ValueError(f"unknown env backend {backend!r}; choose 'batched' or 'composer'")
 
 
 def make_env(task: str, reward: RewardConfig, num_envs: int = 1, seed: int = 0,
              max_episode_steps: int | None = None,
              task_overrides: Mapping[str, Any] | None = None,
-             backend: str = "batched", device: str = "cpu") -> TransformedEnv:
+             backend: str = "batched", device: str = "cpu",
+             physics_threads: int = 1) -> TransformedEnv:
     """:func:`make_base_env` with the policy's [0, 1] actions mapped to [-1, 1]."""
     base = make_base_env(task, reward, num_envs, seed, max_episode_steps,
-                         task_overrides, backend, device)
+                         task_overrides, backend, device, physics_threads)
     return TransformedEnv(base, ActionScaling(standard_normal=False))
 
 

@@ -159,6 +159,9 @@ class CollectorConfig:
     on across iterations, and a resumed run restarts its episodes."""
     max_episode_steps: Optional[int] = MISSING
     """Cap on a training episode (a truncation), in control steps; null: none."""
+    physics_threads: int = MISSING
+    """Threads stepping each batched env's physics (MuJoCo releases the GIL); 0: one
+    per core when collecting in-process (workers <= 1), else 1 per worker."""
 
 
 @dataclasses.dataclass

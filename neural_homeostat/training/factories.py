@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import os
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -41,19 +42,33 @@ def pick_device(name: str) -> torch.device:
 
 def build_env(num_envs: int, seed: int, max_episode_steps: int | None, *, task: str,
               reward: RewardConfig, overrides: Mapping[str, Any],
-              backend: str) -> EnvBase:
+              backend: str, physics_threads: int = 1) -> EnvBase:
     """One batched environment of ``num_envs`` copies (module level, so it pickles)."""
     return make_env(task, reward, num_envs=num_envs, seed=seed,
                     max_episode_steps=max_episode_steps, task_overrides=dict(overrides),
-                    backend=backend, device="cpu")
+                    backend=backend, device="cpu",
+                    physics_threads=physics_threads if backend == "batched" else 1)
+
+
+def physics_threads(collector: DictConfig) -> int:
+    """``collector.physics_threads``, with 0 resolved: one per core in-process, else 1."""
+    n = int(collector.physics_threads)
+    if n < 0:
+        raise ConfigError(f"collector.physics_threads must be >= 0, got {n}")
+    if n == 0:
+        n = (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+             else os.cpu_count() or 1) if int(collector.workers) <= 1 else 1
+    return n
 
 
 def env_maker(cfg: DictConfig) -> EnvFn:
-    """The env factory of a run: task, reward and backend fixed by ``cfg``."""
+    """The env factory of a run: task, reward, backend and physics threads fixed by
+    ``cfg``."""
     return functools.partial(build_env, task=task_config(cfg.env).name,
                              reward=reward_config(cfg.reward),
                              overrides=task_overrides(cfg.env),
-                             backend=str(cfg.env.backend))
+                             backend=str(cfg.env.backend),
+                             physics_threads=physics_threads(cfg.collector))
 
 
 def make_models(agent: DictConfig, obs_dim: int, action_dim: int,

@@ -151,3 +151,18 @@ def test_batched_env_refuses_per_episode_terrain():
     with pytest.raises(ValueError, match="terrain_per_episode"):
         BatchedHomeostatEnv("thermal", RewardConfig.named("shaped"), num_envs=2,
                             task_overrides=dict(terrain_per_episode=True))
+
+
+def test_physics_threads_do_not_change_the_results():
+    reward = RewardConfig.named("shaped")
+    envs = [BatchedHomeostatEnv("trp", reward, num_envs=5, seed=2, physics_threads=n)
+            for n in (1, 3)]
+    outs = [env.reset() for env in envs]
+    rs = np.random.RandomState(0)
+    for _ in range(30):
+        a = torch.from_numpy(rs.uniform(-1, 1, (5, 8)).astype(np.float32))
+        outs = [env.step(TensorDict({"action": a}, [5]))["next"] for env in envs]
+        assert torch.equal(outs[0]["observation"], outs[1]["observation"])
+        assert torch.equal(outs[0]["reward"], outs[1]["reward"])
+    for env in envs:
+        env.close()

@@ -1,0 +1,236 @@
+"""Throughput benchmark: physics, composer, the TorchRL env, the collector, PPO.
+
+    python -m neural_homeostat.bench env=trp
+    python -m neural_homeostat.bench env=thermal seconds=5 out=bench.json
+
+Measures, in one run on this machine, in control steps (frames) per second:
+  1. R: raw ``mj_step`` of the task's own compiled model, same substeps, one core;
+  2. composer ``env.step``, one core;
+  3. the TorchRL env as training builds it (batched), one process, one physics thread;
+  4. C: the training collector exactly as ``train.py`` builds it (from ``conf/``), with
+     the real policy in the loop, using every core as training does;
+  5. one PPO iteration, split into collection and update time;
+and the ratios 3/R and C/(R x cores). Prints a table and writes JSON.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+import sys
+import time
+from typing import Optional, Sequence
+
+import numpy as np
+
+from neural_homeostat.cli import parse_args, run_main
+
+
+@dataclasses.dataclass
+class BenchConfig:
+    """Measure the throughput of every layer from physics to a PPO iteration."""
+
+    env: str = "trp"
+    """Task to measure: trp or thermal."""
+    seconds: float = 4.0
+    """Measuring time per single-process stage, in seconds."""
+    num_envs: int = 10
+    """Environments in the batched env and the collector (the paper: 10)."""
+    workers: int = 0
+    """Collector worker processes, as ``collector.workers`` in training (0: in-process,
+    with one physics thread per core)."""
+    collector_frames: int = 60000
+    """Frames to collect when timing the collector."""
+    iteration_frames: int = 60000
+    """Frames of the timed PPO iteration (the paper uses 300,000)."""
+    minibatch_size: int = 10000
+    """PPO minibatch size of the timed iteration (the paper: 50,000 of 300,000)."""
+    epochs: int = 30
+    """PPO epochs of the timed iteration."""
+    skip_iteration: bool = False
+    """Skip stage 5."""
+    out: Optional[str] = "bench.json"
+    """Where the JSON is written (null to skip)."""
+    seed: int = 0
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def bench_raw(task_name: str, seconds: float, seed: int = 0) -> float:
+    """Control steps/s of bare ``mj_step(model, data, substeps)`` with random controls."""
+    import mujoco
+    import neural_homeostat as nh
+
+    env = nh.load(task_name, seed=seed)
+    env.reset()
+    model = env.physics.model.ptr
+    data = mujoco.MjData(model)
+    mujoco.mj_copyData(data, model, env.physics.data.ptr)
+    substeps = env.task.physics_steps_per_control_step
+    rs = np.random.RandomState(seed)
+    controls = rs.uniform(-1, 1, (4096, model.nu))
+    n, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for _ in range(256):
+            data.ctrl[:] = controls[n % 4096]
+            mujoco.mj_step(model, data, substeps)
+            n += 1
+        if not np.isfinite(data.qpos).all():
+            mujoco.mj_copyData(data, model, env.physics.data.ptr)
+    return n / (time.perf_counter() - start)
+
+
+def bench_composer(task_name: str, seconds: float, seed: int = 0) -> float:
+    """Control steps/s of composer's ``env.step`` with random actions (resets included)."""
+    import neural_homeostat as nh
+
+    env = nh.load(task_name, seed=seed)
+    env.reset()
+    spec = env.action_spec()
+    rs = np.random.RandomState(seed)
+    n, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for _ in range(64):
+            if env.step(rs.uniform(spec.minimum, spec.maximum)).last():
+                env.reset()
+            n += 1
+    return n / (time.perf_counter() - start)
+
+
+def bench_torchrl_env(task_name: str, num_envs: int, seconds: float,
+                      seed: int = 0) -> float:
+    """Frames/s of the batched TorchRL env as training builds it, random actions."""
+    import torch
+    from neural_homeostat.envs.factory import make_env
+    from neural_homeostat.homeostasis.rewards import RewardConfig
+
+    env = make_env(task_name, RewardConfig.named("shaped"), num_envs=num_envs,
+                   seed=seed)
+    td = env.reset()
+    gen = torch.Generator().manual_seed(seed)
+    shape = (num_envs, env.action_spec.shape[-1])
+    n, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        td["action"] = torch.rand(shape, generator=gen)
+        _, td = env.step_and_maybe_reset(td)
+        n += num_envs
+    return n / (time.perf_counter() - start)
+
+
+def _training_config(cfg: "BenchConfig"):
+    """The config ``train.py experiment=paper env=...`` would run, with bench overrides."""
+    from neural_homeostat.training.timing import compose_config
+    overrides = [f"env={cfg.env}", "experiment=paper", f"seed={cfg.seed}",
+                 f"collector.num_envs={cfg.num_envs}", f"collector.workers={cfg.workers}"]
+    return compose_config(*overrides)
+
+
+def bench_collector(cfg: "BenchConfig") -> float:
+    """Frames/s of the training collector (as ``train.py`` builds it) with the policy."""
+    import torch
+    from neural_homeostat.training import factories
+
+    tcfg = _training_config(cfg)
+    env_fn = factories.env_maker(tcfg)
+    obs_dim, act_dim = factories.env_sizes(env_fn)
+    actor, _ = factories.make_models(tcfg.agent, obs_dim, act_dim, torch.device("cpu"))
+    # Batches as large as the measurement allows: training collects 300,000 at once.
+    n_envs = int(tcfg.collector.num_envs)
+    tcfg.collector.frames_per_batch = max(n_envs, cfg.collector_frames // 3 // n_envs
+                                          * n_envs)
+    collector = factories.make_collector(tcfg.collector, env_fn, actor,
+                                         torch.device("cpu"), cfg.seed)
+    it = iter(collector)
+    next(it)  # warm-up: process start, first resets
+    n, start = 0, time.perf_counter()
+    with torch.no_grad():
+        while n < cfg.collector_frames:
+            n += next(it).numel()
+    rate = n / (time.perf_counter() - start)
+    collector.shutdown()
+    return rate
+
+
+def bench_iteration(cfg: BenchConfig, workers: int) -> dict[str, float]:
+    """One PPO iteration as training runs it: collection seconds and update seconds."""
+    from neural_homeostat.training.timing import time_one_iteration
+    return time_one_iteration(task=cfg.env, frames=cfg.iteration_frames,
+                              minibatch_size=cfg.minibatch_size, epochs=cfg.epochs,
+                              num_envs=cfg.num_envs, workers=workers, seed=cfg.seed)
+
+
+def run(cfg: BenchConfig) -> dict:
+    cores = _cores()
+    workers = cfg.workers
+    from tqdm import tqdm
+    stages = ["raw", "composer", "torchrl_env", "collector"] + (
+        [] if cfg.skip_iteration else ["iteration"])
+    res: dict = {"env": cfg.env, "cores": cores, "workers": workers,
+                 "num_envs": cfg.num_envs, "machine": platform.platform(),
+                 "processor": platform.processor() or platform.machine(),
+                 "python": platform.python_version()}
+    bar = tqdm(stages, desc="bench", leave=False, disable=not sys.stderr.isatty())
+    for stage in bar:
+        bar.set_postfix_str(stage)
+        if stage == "raw":
+            res["raw_steps_per_s"] = bench_raw(cfg.env, cfg.seconds, cfg.seed)
+        elif stage == "composer":
+            res["composer_steps_per_s"] = bench_composer(cfg.env, cfg.seconds, cfg.seed)
+        elif stage == "torchrl_env":
+            res["torchrl_env_steps_per_s"] = bench_torchrl_env(
+                cfg.env, cfg.num_envs, cfg.seconds, cfg.seed)
+        elif stage == "collector":
+            res["collector_steps_per_s"] = bench_collector(cfg)
+        elif stage == "iteration":
+            res["iteration"] = bench_iteration(cfg, workers)
+    raw = res["raw_steps_per_s"]
+    res["ratio_env_over_raw"] = res["torchrl_env_steps_per_s"] / raw
+    res["ratio_collector_over_raw_cores"] = res["collector_steps_per_s"] / (raw * cores)
+    return res
+
+
+def format_table(res: dict) -> str:
+    raw = res["raw_steps_per_s"]
+    rows = [
+        ("1 raw mj_step (R), 1 core", res["raw_steps_per_s"], 1.0),
+        ("2 composer env.step, 1 core", res["composer_steps_per_s"],
+         res["composer_steps_per_s"] / raw),
+        (f"3 TorchRL env (batched x{res['num_envs']}), 1 process",
+         res["torchrl_env_steps_per_s"], res["ratio_env_over_raw"]),
+        (f"4 collector + policy (C), workers={res['workers']}",
+         res["collector_steps_per_s"], res["collector_steps_per_s"] / raw),
+    ]
+    lines = [f"env={res['env']}  cores={res['cores']}  ({res['processor']})",
+             f"{'stage':<44}{'steps/s':>10}{'x R':>8}"]
+    lines += [f"{name:<44}{rate:>10.0f}{ratio:>8.2f}" for name, rate, ratio in rows]
+    lines.append(f"ratio 3/R = {res['ratio_env_over_raw']:.2f}   "
+                 f"C/(R x cores) = {res['ratio_collector_over_raw_cores']:.2f}")
+    it = res.get("iteration")
+    if it:
+        total = it["collect_s"] + it["update_s"]
+        lines.append(f"5 PPO iteration ({it['frames']} frames, minibatch "
+                     f"{it['minibatch_size']}, {it['epochs']} epochs): collect "
+                     f"{it['collect_s']:.1f} s + update {it['update_s']:.1f} s "
+                     f"(update {100 * it['update_s'] / total:.0f}% of the iteration)")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str]) -> None:
+    cfg = parse_args(BenchConfig, argv)
+    res = run(cfg)
+    print(format_table(res))
+    if cfg.out:
+        with open(cfg.out, "w") as f:
+            json.dump(res, f, indent=2)
+        print(f"written: {cfg.out}")
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main))
