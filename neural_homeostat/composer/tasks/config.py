@@ -29,14 +29,13 @@ class PhysicsConfig:
 
 
 @dataclasses.dataclass
-class TRPConfig:
-    """The two-resource problem (SPEC 2). Distances in metres, times in control steps."""
+class ForagingConfig:
+    """What every homeostatic foraging task shares: the food lattice, eating, sensing,
+    nutrients, death, reset noise and physics. Distances in metres, times in control
+    steps (time_limit in seconds)."""
 
-    name: str = "trp"
-    n_blue: int = 6
-    """Number of blue balls; an eaten ball is replaced, so the count stays constant."""
-    n_red: int = 4
-    """Number of red balls."""
+    name: str = ""
+    """The task's registry name."""
     lattice_extent: float = 6.0
     """Food sits on the lattice {-extent, ..., extent}^2."""
     lattice_spacing: float = 2.0
@@ -50,11 +49,11 @@ class TRPConfig:
     sensor_range: float = 16.0
     """Range of the food sensor."""
     sensor_bins: int = 20
-    """Angular bins of the food sensor, per colour."""
+    """Angular bins of the food sensor, per kind of food."""
     nutrient_decay: float = 0.00015
     """Subtracted from every nutrient each control step (eq. 5)."""
     nutrient_gain: float = 0.1
-    """Added to a nutrient per ball of its colour eaten (eq. 5)."""
+    """Added to a nutrient per ball of its kind eaten (eq. 5)."""
     nutrient_init: float = 1.0 / 6.0
     """Initial nutrients are uniform in [-nutrient_init, nutrient_init]."""
     viability_bound: float = 1.0
@@ -68,6 +67,17 @@ class TRPConfig:
     seed: Optional[int] = None
     """Seed of the environment's random state; None draws one."""
     physics: PhysicsConfig = dataclasses.field(default_factory=PhysicsConfig)
+
+
+@dataclasses.dataclass
+class TRPConfig(ForagingConfig):
+    """The two-resource problem (SPEC 2). Distances in metres, times in control steps."""
+
+    name: str = "trp"
+    n_blue: int = 6
+    """Number of blue balls; an eaten ball is replaced, so the count stays constant."""
+    n_red: int = 4
+    """Number of red balls."""
 
     @property
     def food_counts(self) -> tuple[int, ...]:
@@ -87,7 +97,7 @@ CLIMATES = ("random", "cloudy", "sunny")
 
 
 @dataclasses.dataclass
-class ThermalConfig:
+class ThermalConfig(ForagingConfig):
     """Body-temperature regulation while foraging (SPEC 3). Distances in metres, times
     in control steps, temperatures in Celsius."""
 
@@ -95,36 +105,6 @@ class ThermalConfig:
     n_food: int = 6
     """Number of (green) food balls; an eaten ball is replaced, so the count stays
     constant."""
-    lattice_extent: float = 6.0
-    """Food sits on the lattice {-extent, ..., extent}^2."""
-    lattice_spacing: float = 2.0
-    """Distance between lattice points."""
-    wall_distance: float = 7.0
-    """Walls are centred at +-wall_distance and 1 m thick: the free area is +-6.5 m."""
-    eat_radius: float = 1.0
-    """A ball is eaten when the torso's xy is strictly closer than this."""
-    respawn_min_distance: float = 2.0
-    """Balls are never placed closer than this to the walker."""
-    sensor_range: float = 16.0
-    """Range of the food sensor."""
-    sensor_bins: int = 20
-    """Angular bins of the food sensor."""
-    nutrient_decay: float = 0.00015
-    """Subtracted from the nutrient each control step (eq. 5)."""
-    nutrient_gain: float = 0.1
-    """Added to the nutrient per ball eaten (eq. 5)."""
-    nutrient_init: float = 1.0 / 6.0
-    """The initial nutrient is uniform in [-nutrient_init, nutrient_init]."""
-    viability_bound: float = 1.0
-    """Death when the nutrient or the normalised temperature leaves [-bound, bound]."""
-    reset_qpos_noise: float = 0.1
-    """Every qpos coordinate at reset gets U(-noise, noise)."""
-    reset_qvel_noise: float = 0.1
-    """Every qvel coordinate at reset gets noise * N(0, 1)."""
-    time_limit: float = math.inf
-    """Episode time limit, in seconds (no limit in training)."""
-    seed: Optional[int] = None
-    """Seed of the environment's random state; None draws one."""
     terrain_seed: Optional[int] = None
     """Seed of the terrain drawn when the environment is built; None derives it from
     ``seed`` (fresh entropy when both are None)."""
@@ -167,7 +147,6 @@ class ThermalConfig:
     body's 0.19 kg)."""
     heat_substeps: int = 1
     """RK4 steps of the heat model per control step."""
-    physics: PhysicsConfig = dataclasses.field(default_factory=PhysicsConfig)
 
     @property
     def food_counts(self) -> tuple[int, ...]:
