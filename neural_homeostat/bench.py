@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import platform
 import sys
 import time
@@ -54,13 +53,6 @@ class BenchConfig:
     out: Optional[str] = "bench.json"
     """Where the JSON is written (null to skip)."""
     seed: int = 0
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
 
 
 def bench_raw(task_name: str, seconds: float, seed: int = 0) -> float:
@@ -167,7 +159,8 @@ def bench_iteration(cfg: BenchConfig, workers: int) -> dict[str, float]:
 
 
 def run(cfg: BenchConfig) -> dict:
-    cores = _cores()
+    from neural_homeostat.envs.batched import available_cores
+    cores = available_cores()
     workers = cfg.workers
     from tqdm import tqdm
     stages = ["raw", "composer", "torchrl_env", "collector"] + (

@@ -13,6 +13,7 @@ where they are, and the walker owns every degree of freedom of the model, so
 
 from __future__ import annotations
 
+import os
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Mapping
 
@@ -22,6 +23,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
+from neural_homeostat.composer.tasks.base import PHYSICS_WARNINGS
 from neural_homeostat.envs import specs
 from neural_homeostat.homeostasis import foraging
 from neural_homeostat.homeostasis.drive import is_viable
@@ -30,9 +32,15 @@ from neural_homeostat.homeostasis.constants import CELSIUS_TO_KELVIN
 from neural_homeostat.homeostasis.thermal import kelvin_to_celsius
 from neural_homeostat.registry import load
 
-_PHYSICS_WARNINGS = (int(mujoco.mjtWarning.mjWARN_BADQACC),
-                     int(mujoco.mjtWarning.mjWARN_BADQVEL),
-                     int(mujoco.mjtWarning.mjWARN_BADQPOS))
+_BADQACC, _BADQVEL, _BADQPOS = PHYSICS_WARNINGS
+
+
+def available_cores() -> int:
+    """Cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
 
 
 def quat_yaw(quat: np.ndarray) -> np.ndarray:
@@ -319,8 +327,7 @@ class BatchedHomeostatEnv(EnvBase):
             self._qpos[i] = d.qpos
             self._qvel[i] = d.qvel
             w = d.warning
-            if (w[_PHYSICS_WARNINGS[0]].number or w[_PHYSICS_WARNINGS[1]].number
-                    or w[_PHYSICS_WARNINGS[2]].number):
+            if w[_BADQACC].number or w[_BADQVEL].number or w[_BADQPOS].number:
                 diverged[i] = True
 
     def _step_physics(self, action: np.ndarray) -> np.ndarray:

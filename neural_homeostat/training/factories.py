@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import os
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -20,6 +19,7 @@ from torchrl.envs.utils import ExplorationType
 from torchrl.objectives.value import GAE
 
 from neural_homeostat.agents import ClipKLPPOLoss, make_actor, make_critic
+from neural_homeostat.envs.batched import available_cores
 from neural_homeostat.envs.factory import make_env
 from neural_homeostat.homeostasis.rewards import RewardConfig
 from neural_homeostat.training.config import (ConfigError, reward_config, task_config,
@@ -56,8 +56,7 @@ def physics_threads(collector: DictConfig) -> int:
     if n < 0:
         raise ConfigError(f"collector.physics_threads must be >= 0, got {n}")
     if n == 0:
-        n = (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-             else os.cpu_count() or 1) if int(collector.workers) <= 1 else 1
+        n = available_cores() if int(collector.workers) <= 1 else 1
     return n
 
 

@@ -24,9 +24,10 @@ from neural_homeostat.homeostasis import foraging
 from neural_homeostat.homeostasis.drive import is_viable
 from neural_homeostat.homeostasis.rewards import RewardConfig, total_reward
 
-_PHYSICS_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC,
+PHYSICS_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC,
                                            mujoco.mjtWarning.mjWARN_BADQVEL,
                                            mujoco.mjtWarning.mjWARN_BADQPOS))
+"""MuJoCo warnings that mean the physics diverged (dm_control raises on them)."""
 
 TERMINATION_VIABILITY = "viability"
 """Termination cause: an interoceptive variable left the viable range."""
@@ -260,7 +261,7 @@ class HomeostaticForagingTask(composer.Task, metaclass=abc.ABCMeta):
         data = physics.data
         if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
             return True
-        return any(data.warning[w].number > 0 for w in _PHYSICS_WARNINGS)
+        return any(data.warning[w].number > 0 for w in PHYSICS_WARNINGS)
 
     def get_reward(self, physics) -> float:
         return self._reward
