@@ -185,29 +185,33 @@ def test_a_resumed_run_uses_its_own_config(compose_config, tmp_path, monkeypatch
     assert summary["seed"] == 5 and summary["iteration"] == 3
 
 
-def test_a_checkpoint_from_before_a_new_key_resumes_with_its_default(
-        compose_config, tmp_path, monkeypatch):
+def rewrite_interrupted_checkpoint(compose_config, run_dir, monkeypatch, edit) -> None:
+    """Interrupts a 2-iteration run after one iteration, then applies ``edit`` to the
+    stored config of its checkpoint and saves it back."""
     interrupt_at(monkeypatch, 1)
     with pytest.raises(TrainingInterrupted):
-        train(compose_config("iterations=2"), tmp_path)
+        train(compose_config("iterations=2"), run_dir)
     monkeypatch.undo()
-    path = tmp_path / "checkpoints" / "last.pt"
+    path = run_dir / "checkpoints" / "last.pt"
     state = ckpt.load(path)
-    del state["config"]["threads"]  # as if written before `threads` existed
+    edit(state["config"])
     ckpt.save(path, {k: v for k, v in state.items() if k != "format"})
+
+
+def test_a_checkpoint_from_before_a_new_key_resumes_with_its_default(
+        compose_config, tmp_path, monkeypatch):
+    # As if written before `threads` existed.
+    rewrite_interrupted_checkpoint(compose_config, tmp_path, monkeypatch,
+                                   lambda config: config.pop("threads"))
     assert train(compose_config(f"resume={tmp_path}"))["iteration"] == 2
 
 
 def test_a_checkpoint_whose_config_no_longer_fits_is_a_clear_error(
         compose_config, tmp_path, monkeypatch):
-    interrupt_at(monkeypatch, 1)
-    with pytest.raises(TrainingInterrupted):
-        train(compose_config("iterations=2"), tmp_path)
-    monkeypatch.undo()
-    path = tmp_path / "checkpoints" / "last.pt"
-    state = ckpt.load(path)
-    state["config"]["agent"]["gae_mode"] = "old"  # a key this version does not know
-    ckpt.save(path, {k: v for k, v in state.items() if k != "format"})
+    # A key this version does not know.
+    rewrite_interrupted_checkpoint(
+        compose_config, tmp_path, monkeypatch,
+        lambda config: config["agent"].__setitem__("gae_mode", "old"))
     with pytest.raises(CheckpointError, match="does not fit this version"):
         train(compose_config(f"resume={tmp_path}"))
 
