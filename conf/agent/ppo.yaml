@@ -15,3 +15,4 @@ lr: 3.0e-4                   # linear to lr_final at the last iteration
 lr_final: 1.0e-5
 adam_eps: 1.0e-5
 max_grad_norm: 0.5
+grad_chunk: 10000            # samples per forward/backward in a minibatch (0: all); same maths

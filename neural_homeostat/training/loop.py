@@ -8,7 +8,8 @@ One iteration (SPEC 5):
 3. collect ``frames_per_batch`` steps with the current policy (sampled actions);
 4. GAE once over the whole batch (bootstrapping unless ``("next", "terminated")``),
    then standardise the advantages over the whole batch;
-5. ``epochs`` passes of shuffled minibatches: clip + KL PPO loss, gradient-norm
+5. ``epochs`` passes of shuffled minibatches: clip + KL PPO loss (in chunks of
+   ``grad_chunk`` samples whose gradients add up to the minibatch's), gradient-norm
    clipping, Adam;
 6. log ``train/``, ``loss/`` (and ``eval/`` every ``eval.interval`` iterations and
    after the last), then rewrite ``checkpoints/last.pt``.
@@ -161,11 +162,58 @@ def watch_ctrl_c():
 
 
 # --------------------------------------------------------------------------- update
+def rows(data: TensorDictBase, index: torch.Tensor) -> TensorDictBase:
+    """``data[index]`` for a 1-D ``data`` and index tensor, with ``index_select``: on
+    the CPU several times faster than the advanced indexing of ``data[index]``."""
+    return data.apply(lambda t: t.index_select(0, index), batch_size=index.shape)
+
+
+def minibatch_step(data: TensorDictBase, index: torch.Tensor, learner: factories.Learner,
+                   agent: DictConfig) -> dict[str, torch.Tensor]:
+    """One gradient step (norm clipping, Adam) on the minibatch ``data[index]``.
+
+    The minibatch goes through the loss in chunks of ``agent.grad_chunk`` samples (0:
+    all at once), the last one possibly shorter. Every ``loss_*`` entry of the loss is
+    a mean over its samples, so backpropagating each chunk's total loss weighted by
+    ``len(chunk) / len(index)`` accumulates exactly the gradient of the whole
+    minibatch's loss. The metrics are weighted the same way, so the per-sample means
+    (the losses, ``entropy``, ``clip_fraction``, ``kl_estimate``) are the whole
+    minibatch's; ``explained_variance`` (1 - var(residual) / var(target), not a mean)
+    becomes the size-weighted mean of the chunks' values, and equals the minibatch's
+    only when there is a single chunk.
+
+    Returns the minibatch's ``loss/`` metrics (:data:`LOSS_KEYS` the loss produced) as
+    detached scalar tensors.
+    """
+    chunk = int(agent.grad_chunk) or len(index)
+    metrics: dict[str, torch.Tensor] = {}
+
+    def add(name: str, value: torch.Tensor) -> None:
+        metrics[name] = metrics[name] + value if name in metrics else value
+
+    learner.optimizer.zero_grad(set_to_none=True)
+    for part in index.split(chunk):
+        weight = len(part) / len(index)
+        out = learner.loss(rows(data, part))
+        loss = total_loss(out) * weight
+        loss.backward()
+        for name, key in LOSS_METRICS.items():
+            if key in out.keys():
+                add(name, out.get(key).detach().mean() * weight)
+        add("loss/total", loss.detach())
+    metrics["loss/grad_norm"] = torch.nn.utils.clip_grad_norm_(learner.params,
+                                                               agent.max_grad_norm)
+    learner.optimizer.step()
+    return metrics
+
+
 def ppo_update(batch: TensorDictBase, learner: factories.Learner,
                agent: DictConfig) -> dict[str, float]:
     """GAE and advantage standardisation over the whole batch, then the PPO epochs.
 
-    Returns the ``loss/`` metrics averaged over every minibatch of the iteration.
+    Each epoch shuffles the batch into minibatches of ``agent.minibatch_size``, one
+    :func:`minibatch_step` each. Returns the ``loss/`` metrics averaged over every
+    minibatch of the iteration.
     """
     with torch.no_grad():
         learner.gae(batch)
@@ -176,18 +224,8 @@ def ppo_update(batch: TensorDictBase, learner: factories.Learner,
     steps = 0
     for _ in range(int(agent.epochs)):
         for index in torch.randperm(n, device=flat.device).split(size):
-            out = learner.loss(flat[index])
-            loss = total_loss(out)
-            learner.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            grad_norm = torch.nn.utils.clip_grad_norm_(learner.params,
-                                                       agent.max_grad_norm)
-            learner.optimizer.step()
-            for name, key in LOSS_METRICS.items():
-                if key in out.keys():
-                    sums[name] += float(out.get(key).detach().mean())
-            sums["loss/total"] += float(loss.detach())
-            sums["loss/grad_norm"] += float(grad_norm)
+            for name, value in minibatch_step(flat, index, learner, agent).items():
+                sums[name] += float(value)
             steps += 1
     return {k: (sums[k] / steps if k in sums else math.nan) for k in LOSS_KEYS}
 

@@ -8,7 +8,7 @@ import pytest
 import torch
 from torch import distributions as D
 
-from neural_homeostat.agents.beta import LOG_PROB_EPS, IndependentBeta
+from neural_homeostat.agents.beta import LOG_PROB_EPS, IndependentBeta, digamma
 
 D_ACT = 8
 
@@ -87,3 +87,68 @@ def test_expand_broadcasts_the_parameters(params):
     assert dist.batch_shape == (3,)
     assert dist.event_shape == (D_ACT,)
     assert dist.eps == LOG_PROB_EPS
+
+
+# --------------------------------------------------- the written-out log_prob and entropy
+def concentration_grid(low: float, high: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Every pair of 25 log-spaced values in [low, high], as (n, 1) float32 columns."""
+    g = torch.logspace(math.log10(low), math.log10(high), 25)
+    alpha, beta = torch.meshgrid(g, g, indexing="ij")
+    return alpha.reshape(-1, 1), beta.reshape(-1, 1)
+
+
+def with_grad(*tensors: torch.Tensor, dtype=torch.float32) -> list[torch.Tensor]:
+    return [t.detach().to(dtype).requires_grad_() for t in tensors]
+
+
+def test_digamma_matches_torch_from_one_to_1e4_and_falls_back_below_one():
+    x = torch.cat([torch.linspace(1, 10, 5001), torch.logspace(0, 4, 5001)])
+    exact = torch.digamma(x.double())
+    # Torch's own float32 error here is about 6e-7 of max(1, |psi|).
+    scale = exact.abs().clamp_min(1.0)
+    assert ((digamma(x).double() - exact).abs() / scale).max() < 1e-6
+    below = torch.tensor([0.3, 1.0, 5.0])
+    assert torch.equal(digamma(below), torch.digamma(below))
+    assert torch.equal(digamma(x.double()), torch.digamma(x.double()))
+
+
+@pytest.mark.parametrize("low, high", [(1.0, 1e4), (0.05, 1.0), (0.05, 1e4)])
+def test_entropy_and_its_gradient_match_torch_in_float64(low, high):
+    alpha, beta = concentration_grid(low, high)
+    a, b = with_grad(alpha, beta)
+    a64, b64 = with_grad(alpha, beta, dtype=torch.float64)
+    entropy = IndependentBeta(a, b).entropy()
+    exact = D.Independent(D.Beta(a64, b64), 1).entropy()
+    grads = torch.autograd.grad(entropy.sum(), (a, b))
+    exact_grads = torch.autograd.grad(exact.sum(), (a64, b64))
+    # In float32 the entropy is a difference of terms as large as lgamma(a + b) and
+    # (a - 1) psi(a), its gradient one of terms such as (a - 1) psi'(a): the errors are
+    # measured against those (torch's own float32 entropy has errors of that size too).
+    with torch.no_grad():
+        total = a64 + b64
+        terms = [torch.lgamma(c) for c in (a64, b64, total)]
+        terms += [(c - 1) * torch.digamma(c) for c in (a64, b64)]
+        terms += [(total - 2) * torch.digamma(total)]
+        scale = 1 + sum(t.abs() for t in terms).sum(-1)
+        common = ((total - 2) * torch.polygamma(1, total)).abs()
+        assert ((entropy - exact).abs() / scale).max() < 1e-6
+        for grad, exact_grad, c in zip(grads, exact_grads, (a64, b64)):
+            grad_scale = 1 + common + ((c - 1) * torch.polygamma(1, c)).abs()
+            assert ((grad - exact_grad).abs() / grad_scale).max() < 1e-6
+
+
+def test_log_prob_gradient_matches_torch_in_float64():
+    alpha, beta = concentration_grid(0.05, 1e3)
+    x = torch.rand(alpha.shape, generator=torch.Generator().manual_seed(2))
+    a, b = with_grad(alpha, beta)
+    a64, b64 = with_grad(alpha, beta, dtype=torch.float64)
+    grads = torch.autograd.grad(IndependentBeta(a, b).log_prob(x).sum(), (a, b))
+    exact = D.Independent(D.Beta(a64, b64), 1).log_prob(
+        x.double().clamp(LOG_PROB_EPS, 1 - LOG_PROB_EPS))
+    exact_grads = torch.autograd.grad(exact.sum(), (a64, b64))
+    with torch.no_grad():
+        psi_total = torch.digamma(a64 + b64).abs()
+        for grad, exact_grad, c, log_x in zip(grads, exact_grads, (a64, b64),
+                                              (torch.log(x), torch.log1p(-x))):
+            scale = 1 + torch.digamma(c).abs() + psi_total + log_x.abs()
+            assert ((grad - exact_grad).abs() / scale).max() < 1e-6
