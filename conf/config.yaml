@@ -25,6 +25,7 @@ collector:
   reset_each_iteration: false  # true: exact resume, but no episode outlives an iteration
   max_episode_steps: null    # no time limit in training
   physics_threads: 0         # threads stepping physics per env batch; 0: auto (cores)
+  backend: fast              # fast (in-process, batched env) or torchrl (its collectors)
 
 logger:
   tensorboard: false

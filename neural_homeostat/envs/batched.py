@@ -66,6 +66,7 @@ class BodyState:
         raise NotImplementedError
 
     def interoception(self) -> np.ndarray:
+        """The internal state of every slot, ``(N, k)`` float64."""
         raise NotImplementedError
 
 
@@ -269,8 +270,11 @@ class BatchedHomeostatEnv(EnvBase):
 
     def observe(self) -> TensorDict:
         """The current observation of every slot (after edits made between steps)."""
-        return TensorDict(self._observation_dict(), batch_size=self.batch_size,
-                          device=self.device)
+        return self._tensordict(self.observation_arrays())
+
+    def _tensordict(self, arrays: Mapping[str, np.ndarray]) -> TensorDict:
+        return TensorDict({k: torch.from_numpy(v) for k, v in arrays.items()},
+                          batch_size=self.batch_size, device=self.device)
 
     # ------------------------------------------------------------------- resets
     def _reset_slot(self, i: int) -> None:
@@ -286,33 +290,41 @@ class BatchedHomeostatEnv(EnvBase):
         self._qpos[i] = self._data[i].qpos
         self._qvel[i] = self._data[i].qvel
 
+    def reset_slots(self, mask: np.ndarray | None = None) -> None:
+        """Resets the slots where ``mask`` is True (every slot for None)."""
+        indices = range(self.num_envs) if mask is None else np.flatnonzero(mask)
+        for i in indices:
+            self._reset_slot(int(i))
+
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDict:
         if tensordict is not None and "_reset" in tensordict.keys():
-            mask = tensordict["_reset"].reshape(self.num_envs).cpu().numpy()
+            self.reset_slots(tensordict["_reset"].reshape(self.num_envs).cpu().numpy())
         else:
-            mask = np.ones(self.num_envs, dtype=bool)
-        for i in np.flatnonzero(mask):
-            self._reset_slot(int(i))
-        out = self._observation_dict()
+            self.reset_slots()
+        out = self.observation_arrays()
         for key in ("done", "terminated", "truncated"):
-            out[key] = torch.zeros(self.num_envs, 1, dtype=torch.bool)
-        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+            out[key] = np.zeros((self.num_envs, 1), dtype=bool)
+        return self._tensordict(out)
 
     # -------------------------------------------------------------------- steps
-    def _observation_dict(self) -> dict:
+    def observation_arrays(self) -> dict[str, np.ndarray]:
+        """The observation keys of every slot as numpy arrays (fresh, owned by the
+        caller): ``observation``, ``interoception`` (float32), ``eaten``,
+        ``physics_error`` and ``step_count``."""
         cfg = self._cfg
         qpos, qvel = self._qpos, self._qvel
         extero = foraging.range_sensor(qpos[:, :2], quat_yaw(qpos[:, 3:7]),
                                        self._food_xy, self._food_kind, self._n_kinds,
                                        cfg.sensor_bins, cfg.sensor_range)
         intero = self._body.interoception()
-        obs = np.concatenate([qpos[:, 2:], qvel, extero, intero], axis=1)
+        obs = np.concatenate([qpos[:, 2:], qvel, extero, intero], axis=1,
+                             dtype=np.float32)
         return {
-            specs.OBSERVATION: torch.from_numpy(obs.astype(np.float32)),
-            specs.INTEROCEPTION: torch.from_numpy(intero.astype(np.float32)),
-            specs.EATEN: torch.from_numpy(self._last_eaten.copy()),
-            specs.PHYSICS_ERROR: torch.from_numpy(self._physics_error[:, None].copy()),
-            specs.STEP_COUNT: torch.from_numpy(self._steps[:, None].copy()),
+            specs.OBSERVATION: obs,
+            specs.INTEROCEPTION: intero.astype(np.float32),
+            specs.EATEN: self._last_eaten.copy(),
+            specs.PHYSICS_ERROR: self._physics_error[:, None].copy(),
+            specs.STEP_COUNT: self._steps[:, None].copy(),
         }
 
     def _step_slots(self, lo: int, hi: int, motors: np.ndarray,
@@ -337,18 +349,31 @@ class BatchedHomeostatEnv(EnvBase):
         if self._pool is None:
             self._step_slots(0, self.num_envs, motors, diverged)
         else:
+            # The first chunk runs in this thread while the pool runs the others.
             bounds = np.linspace(0, self.num_envs, self.physics_threads + 1).astype(int)
             futures = [self._pool.submit(self._step_slots, lo, hi, motors, diverged)
-                       for lo, hi in zip(bounds[:-1], bounds[1:]) if hi > lo]
+                       for lo, hi in zip(bounds[1:-1], bounds[2:]) if hi > lo]
+            self._step_slots(bounds[0], bounds[1], motors, diverged)
             for f in futures:
                 f.result()
         diverged |= ~(np.isfinite(self._qpos).all(1) & np.isfinite(self._qvel).all(1))
         return diverged
 
-    def _step(self, tensordict: TensorDictBase) -> TensorDict:
+    def step_arrays(self, action: np.ndarray) -> dict[str, np.ndarray]:
+        """One control step of every slot, without TensorDicts (the fast collector's
+        path; :meth:`_step` wraps it).
+
+        Args:
+          action: ``(num_envs, action_dim)`` in the env's [-1, 1] space.
+
+        Returns:
+          The keys of :meth:`observation_arrays` after the step, plus ``reward``
+          (float32) and ``done``, ``terminated``, ``truncated``, each ``(num_envs, 1)``.
+          Slots that are done are not reset: call :meth:`reset_slots`.
+        """
         cfg = self._cfg
-        action = tensordict["action"].detach().cpu().numpy().astype(np.float64)
-        action = action.reshape(self.num_envs, self.action_dim)
+        action = np.asarray(action, dtype=np.float64).reshape(self.num_envs,
+                                                               self.action_dim)
         x_prev = self._body.interoception().copy()
         diverged = self._step_physics(action)
         walker_xy = self._qpos[:, :2]
@@ -372,9 +397,12 @@ class BatchedHomeostatEnv(EnvBase):
         self._physics_error = diverged
         capped = (np.zeros(self.num_envs, dtype=bool) if self.max_episode_steps is None
                   else self._steps >= self.max_episode_steps)
-        out = self._observation_dict()
-        out["reward"] = torch.from_numpy(reward.astype(np.float32)[:, None])
-        out.update(specs.death_flags(torch.from_numpy(died[:, None]),
-                                     torch.from_numpy(capped[:, None]),
+        out = self.observation_arrays()
+        out["reward"] = reward.astype(np.float32)[:, None]
+        out.update(specs.death_flags(died[:, None], capped[:, None],
                                      self.death_is_terminal))
-        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+        return out
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDict:
+        action = tensordict["action"].detach().cpu().numpy()
+        return self._tensordict(self.step_arrays(action))

@@ -52,9 +52,8 @@ def done_spec(batch: torch.Size = torch.Size([]),
         shape=batch, device=device)
 
 
-def death_flags(died: torch.Tensor, truncated: torch.Tensor,
-                death_is_terminal: bool) -> dict[str, torch.Tensor]:
-    """done / terminated / truncated for a step.
+def death_flags(died, truncated, death_is_terminal: bool) -> dict:
+    """done / terminated / truncated for a step (bool torch tensors or numpy arrays).
 
     With ``death_is_terminal`` a death is a terminal state (no bootstrap); otherwise a
     death is a reset the value target bootstraps through, i.e. a truncation.
@@ -63,6 +62,6 @@ def death_flags(died: torch.Tensor, truncated: torch.Tensor,
         terminated = died
         trunc = truncated & ~died
     else:
-        terminated = torch.zeros_like(died)
+        terminated = died & False
         trunc = died | truncated
     return {"done": terminated | trunc, "terminated": terminated, "truncated": trunc}

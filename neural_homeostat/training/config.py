@@ -47,6 +47,13 @@ class EnvBackend(_Choice):
     composer = "composer"
 
 
+class CollectorBackend(_Choice):
+    """What collects the experience (``neural_homeostat.training.factories``)."""
+
+    fast = "fast"
+    torchrl = "torchrl"
+
+
 class Device(_Choice):
     """Where the networks run; environments always step on the CPU."""
 
@@ -139,6 +146,10 @@ class PPOConfig:
     """Passes over the whole batch per iteration."""
     minibatch_size: int = MISSING
     """Steps per gradient step; must divide collector.frames_per_batch."""
+    grad_chunk: int = MISSING
+    """Samples per forward/backward pass inside a minibatch; the gradients of the chunks
+    are accumulated, weighted by their size, into the minibatch's one step (same maths,
+    less memory traffic); 0: the whole minibatch at once."""
 
 
 @dataclasses.dataclass
@@ -162,6 +173,10 @@ class CollectorConfig:
     physics_threads: int = MISSING
     """Threads stepping each batched env's physics (MuJoCo releases the GIL); 0: one
     per core when collecting in-process (workers <= 1), else 1 per worker."""
+    backend: CollectorBackend = MISSING
+    """fast: this package's in-process collector over the batched env (the same batches
+    as torchrl's Collector, without its per-step TensorDicts; needs workers <= 1 and
+    env.backend=batched). torchrl: torchrl's Collector or MultiSyncCollector."""
 
 
 @dataclasses.dataclass
@@ -326,11 +341,22 @@ def validate(cfg: DictConfig) -> None:
     for key in ("collect", "learn"):
         if cfg.threads[key] < 0:
             raise ConfigError(f"threads.{key} must be >= 0, got {cfg.threads[key]}")
+    if a.grad_chunk < 0:
+        raise ConfigError(f"agent.grad_chunk must be >= 0, got {a.grad_chunk}")
     if c.workers < 0:
         raise ConfigError(f"collector.workers must be >= 0, got {c.workers}")
     if cfg.checkpoint.interval < 0:
         raise ConfigError(f"checkpoint.interval must be >= 0, got "
                           f"{cfg.checkpoint.interval}")
+    if str(c.backend) == CollectorBackend.fast.value:
+        if c.workers > 1:
+            raise ConfigError(f"collector.backend=fast collects in this process; with "
+                              f"collector.workers={c.workers} set collector.backend="
+                              "torchrl")
+        if str(cfg.env.backend) != EnvBackend.batched.value:
+            raise ConfigError("collector.backend=fast steps the batched env; with "
+                              f"env.backend={cfg.env.backend} set collector.backend="
+                              "torchrl")
     workers = max(1, c.workers)
     if c.num_envs % workers:
         raise ConfigError(f"collector.num_envs ({c.num_envs}) must be a multiple of "
@@ -363,7 +389,7 @@ def validate(cfg: DictConfig) -> None:
 
 
 __all__ = ["CheckpointConfig", "CollectorConfig", "ConfigError", "Device", "ENV_SCHEMAS",
-           "EnvBackend", "EvalConfig", "LoggerConfig", "PPOConfig", "RewardName",
+           "CollectorBackend", "EnvBackend", "EvalConfig", "LoggerConfig", "PPOConfig", "RewardName",
            "RewardSchema", "ThermalEnvConfig", "ThreadsConfig", "TRPEnvConfig",
            "TrainConfig", "register_configs", "reward_config", "task_config",
            "task_overrides", "validate"]

@@ -22,6 +22,7 @@ from neural_homeostat.agents import ClipKLPPOLoss, make_actor, make_critic
 from neural_homeostat.envs.batched import available_cores
 from neural_homeostat.envs.factory import make_env
 from neural_homeostat.homeostasis.rewards import RewardConfig
+from neural_homeostat.training.collector import BatchCollector
 from neural_homeostat.training.config import (ConfigError, reward_config, task_config,
                                               task_overrides)
 
@@ -162,8 +163,9 @@ def make_collector(collector: DictConfig, env_fn: EnvFn, policy,
                    device: torch.device, seed: int):
     """Collects ``frames_per_batch`` steps per call to ``next()``.
 
-    With ``workers`` <= 1, one :class:`~torchrl.collectors.Collector` in this process
-    steps a batched env of ``num_envs``; otherwise a
+    With ``backend`` fast, a :class:`~neural_homeostat.training.collector.BatchCollector`
+    in this process steps a batched env of ``num_envs``. With torchrl and ``workers``
+    <= 1, one :class:`~torchrl.collectors.Collector` does the same; otherwise a
     :class:`~torchrl.collectors.MultiSyncCollector` runs ``workers`` processes, each
     with ``num_envs / workers`` environments, and concatenates their batches along the
     environment axis. Batches have shape ``[num_envs, frames_per_batch / num_envs]``.
@@ -173,6 +175,11 @@ def make_collector(collector: DictConfig, env_fn: EnvFn, policy,
                   exploration_type=ExplorationType.RANDOM, split_trajs=False,
                   auto_register_policy_transforms=False)
     cap = collector.max_episode_steps
+    if str(collector.backend) == "fast":
+        return BatchCollector(env_fn(int(collector.num_envs), seed, cap), policy,
+                              int(collector.frames_per_batch), policy_device=device,
+                              storing_device=device,
+                              exploration_type=ExplorationType.RANDOM)
     if collector.workers <= 1:
         return Collector(env_fn(int(collector.num_envs), seed, cap), policy, **common)
     per_worker = int(collector.num_envs) // int(collector.workers)

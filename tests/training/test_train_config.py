@@ -92,8 +92,11 @@ def test_a_bad_value_fails_at_compose_time_naming_it(compose_config, override, n
 
 @pytest.mark.parametrize("overrides, named", [
     (["agent.minibatch_size=100"], "agent.minibatch_size"),
+    (["agent.grad_chunk=-1"], "agent.grad_chunk"),
     (["collector.frames_per_batch=255"], "collector.frames_per_batch"),
-    (["collector.workers=3"], "collector.workers"),
+    (["collector.workers=3", "collector.backend=torchrl"], "collector.workers"),
+    (["collector.workers=2"], "collector.backend=torchrl"),
+    (["env.backend=composer"], "collector.backend=torchrl"),
     (["iterations=0"], "iterations"),
     (["agent.gamma=1.5"], "agent.gamma"),
     (["env.n_blue=-1"], "n_blue"),

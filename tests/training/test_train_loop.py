@@ -65,7 +65,8 @@ def test_a_two_iteration_run_writes_metrics_checkpoints_and_a_summary(
 
 @pytest.mark.parametrize("overrides, kinds", [
     (("env=thermal",), ("green",)),
-    (("env.backend=composer", "env.nutrient_decay=0.03"), ("blue", "red")),
+    (("env.backend=composer", "collector.backend=torchrl", "env.nutrient_decay=0.03"),
+     ("blue", "red")),
 ])
 def test_the_thermal_task_and_the_composer_backend_train_too(compose_config, tmp_path,
                                                              overrides, kinds):
@@ -245,7 +246,8 @@ def test_tensorboard_without_its_package_is_a_clear_error(compose_config, tmp_pa
 
 
 def test_workers_collect_with_a_multi_process_collector(compose_config, tmp_path):
-    summary = train(compose_config("collector.workers=2", "iterations=1"), tmp_path)
+    summary = train(compose_config("collector.workers=2", "collector.backend=torchrl",
+                                   "iterations=1"), tmp_path)
     m = pd.read_csv(tmp_path / "metrics.csv")
     assert list(m["frames"]) == [256] and not math.isnan(m["loss/total"].iloc[0])
     assert summary["iteration"] == 1

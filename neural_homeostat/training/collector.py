@@ -1,0 +1,232 @@
+"""The fast in-process collector: the batched env and the Beta policy, no per-step
+TensorDicts.
+
+TorchRL's :class:`~torchrl.collectors.Collector` builds, validates, copies and stacks
+TensorDicts at every step; with the paper's 10 environments per step that costs about as
+much as the physics. :class:`BatchCollector` drives
+:meth:`~neural_homeostat.envs.batched.BatchedHomeostatEnv.step_arrays` and the actor's
+own network directly, writes every step into preallocated tensors, and returns the
+batch torchrl's Collector would return: the same keys, shapes and dtypes and, for the
+same seeds and the same torch random state, the same values (a test holds the two to
+exact equality, resets included).
+
+The physics of a step runs in the env's physics threads (MuJoCo releases the GIL);
+the policy, the homeostat and the bookkeeping run in this thread, vectorised over the
+batch. (Splitting the batch into groups whose physics overlaps the other groups' policy
+was measured slower than this on a 2-core machine, so it is not offered.)
+"""
+
+from __future__ import annotations
+
+from typing import Iterator
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from tensordict.nn import ProbabilisticTensorDictSequential
+from torchrl.envs import ActionScaling, TransformedEnv
+from torchrl.envs.utils import ExplorationType
+
+from neural_homeostat.envs import specs
+from neural_homeostat.envs.batched import BatchedHomeostatEnv
+
+_OBS_KEYS = (specs.OBSERVATION, specs.INTEROCEPTION, specs.EATEN, specs.PHYSICS_ERROR,
+             specs.STEP_COUNT)
+_DONE_KEYS = ("done", "terminated", "truncated")
+_NEXT_KEYS = (*_OBS_KEYS, "reward", *_DONE_KEYS)
+
+
+def _unwrap(env) -> tuple[BatchedHomeostatEnv, ActionScaling | None]:
+    """The batched env under ``env`` and the action scaling applied on its way in."""
+    if isinstance(env, BatchedHomeostatEnv):
+        return env, None
+    if isinstance(env, TransformedEnv) and isinstance(env.base_env, BatchedHomeostatEnv):
+        transforms = list(env.transform) if hasattr(env.transform, "__iter__") else [
+            env.transform]
+        if len(transforms) == 1 and isinstance(transforms[0], ActionScaling):
+            return env.base_env, transforms[0]
+    raise ValueError("the fast collector steps a BatchedHomeostatEnv, optionally "
+                     "under one ActionScaling; use collector.backend=torchrl for "
+                     f"any other env (got {type(env).__name__})")
+
+
+def _policy_parts(policy) -> tuple[torch.nn.Module, type, dict, list[str]]:
+    """(network, distribution class, its kwargs, its parameter names) of a TorchRL
+    probabilistic actor made of one TensorDictModule and one probabilistic module."""
+    if isinstance(policy, ProbabilisticTensorDictSequential) and len(policy.module) == 2:
+        net_module, dist_module = policy.module
+        in_keys = [k for k in net_module.in_keys]
+        if in_keys == [specs.OBSERVATION] and list(net_module.out_keys) == list(
+                dist_module.in_keys):
+            names = list(getattr(dist_module, "dist_keys", dist_module.in_keys))
+            return (net_module.module, dist_module.distribution_class,
+                    dict(dist_module.distribution_kwargs or {}), names)
+    raise ValueError("the fast collector needs an actor of the form make_actor builds "
+                     "(observation -> distribution parameters -> action); use "
+                     "collector.backend=torchrl for another policy")
+
+
+class BatchCollector:
+    """Collects ``frames_per_batch`` steps per :meth:`next` from one batched env.
+
+    Args:
+      env: a :class:`~neural_homeostat.envs.batched.BatchedHomeostatEnv`, bare or under
+        the one ``ActionScaling`` that :func:`~neural_homeostat.envs.factory.make_env`
+        adds (the policy then acts in [0, 1]).
+      policy: the actor from :func:`~neural_homeostat.agents.make_actor`.
+      frames_per_batch: steps per batch, all environments together; a multiple of the
+        number of environments.
+      policy_device: where the policy runs (default: where its parameters are).
+      storing_device: where the batch is stored (default: ``policy_device``).
+      exploration_type: ``RANDOM`` samples actions, ``DETERMINISTIC`` takes the mean
+        and ``MODE`` the mode.
+
+    Batches have batch size ``[num_envs, frames_per_batch / num_envs]`` and the keys of
+    torchrl's Collector: the observation keys, ``action``, ``alpha``, ``beta``,
+    ``action_log_prob``, ``done``/``terminated``/``truncated`` (always False at the
+    root), ``("collector", "traj_ids")`` and, under ``"next"``, the observation keys,
+    ``reward`` and the done flags. Done environments are reset between steps.
+    """
+
+    def __init__(self, env, policy, frames_per_batch: int, *,
+                 policy_device: torch.device | str | None = None,
+                 storing_device: torch.device | str | None = None,
+                 exploration_type: ExplorationType = ExplorationType.RANDOM) -> None:
+        self.env = env
+        self._base, self._scaling = _unwrap(env)
+        self._net, self._dist_cls, self._dist_kwargs, self._dist_names = _policy_parts(
+            policy)
+        self.policy = policy
+        n = self._base.num_envs
+        if frames_per_batch < n or frames_per_batch % n:
+            raise ValueError(f"frames_per_batch ({frames_per_batch}) must be a positive "
+                             f"multiple of the number of environments ({n})")
+        if exploration_type not in (ExplorationType.RANDOM,
+                                    ExplorationType.DETERMINISTIC, ExplorationType.MODE):
+            raise ValueError(f"unsupported exploration type {exploration_type}")
+        self.num_envs = n
+        self.frames_per_batch = int(frames_per_batch)
+        self.steps_per_batch = self.frames_per_batch // n
+        if policy_device is None:
+            policy_device = next(self._net.parameters()).device
+        self.policy_device = torch.device(policy_device)
+        self.storing_device = torch.device(storing_device or self.policy_device)
+        if self._scaling is not None:
+            if self._scaling.standard_normal:
+                raise ValueError("the fast collector supports ActionScaling with "
+                                 "standard_normal=False only")
+            space = self._base.action_spec.space
+            low = space.low.to(self.policy_device)
+            high = space.high.to(self.policy_device)
+            self._loc, self._scale = (high + low) / 2, (high - low) / 2
+        self.exploration_type = exploration_type
+        self._next_traj = 0
+        self._traj_ids = torch.zeros(n, dtype=torch.int64)
+        self._root: dict[str, np.ndarray] = {}
+        self.reset()
+
+    # ------------------------------------------------------------ collector API
+    def set_seed(self, seed: int, static_seed: bool = False) -> int:
+        """Seeds the environments (as torchrl's Collector does)."""
+        return self.env.set_seed(seed, static_seed=static_seed)
+
+    def reset(self) -> None:
+        """Resets every environment; each starts a new trajectory id."""
+        self._base.reset_slots()
+        self._root = self._base.observation_arrays()
+        self._traj_ids = self._new_traj_ids(self.num_envs)
+
+    def update_policy_weights_(self, *args, **kwargs) -> None:
+        """Nothing to do: the collector uses the training process's policy itself."""
+
+    def shutdown(self, raise_on_error: bool = True) -> None:
+        """Closes the env (and its physics threads)."""
+        self.env.close(raise_if_closed=raise_on_error)
+
+    def __iter__(self) -> Iterator[TensorDict]:
+        while True:
+            yield self.next()
+
+    def _new_traj_ids(self, count: int) -> torch.Tensor:
+        ids = torch.arange(self._next_traj, self._next_traj + count)
+        self._next_traj += count
+        return ids
+
+    # -------------------------------------------------------------- the loop
+    @torch.no_grad()
+    def _act(self, obs: np.ndarray) -> tuple[torch.Tensor, ...]:
+        """(policy action in its own space, env action as numpy, alpha, beta, log-prob)."""
+        o = torch.from_numpy(obs).to(self.policy_device)
+        params = self._net(o)
+        dist = self._dist_cls(**dict(zip(self._dist_names, params)), **self._dist_kwargs)
+        if self.exploration_type is ExplorationType.RANDOM:
+            action = dist.sample()
+        elif self.exploration_type is ExplorationType.DETERMINISTIC:
+            action = dist.deterministic_sample
+        else:
+            action = dist.mode
+        log_prob = dist.log_prob(action)
+        env_action = action
+        if self._scaling is not None:  # ActionScaling's map from [0, 1], as it does it
+            env_action = (action * 2 - 1) * self._scale + self._loc
+        return action, env_action.cpu().numpy(), *params, log_prob
+
+    def _allocate(self) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        n, t, dev = self.num_envs, self.steps_per_batch, self.storing_device
+        obs_specs = self._base.observation_spec
+        shapes = {k: (tuple(obs_specs[k].shape[1:]), obs_specs[k].dtype)
+                  for k in _OBS_KEYS}
+        d = self._base.action_dim
+        root = {k: torch.empty((n, t, *s), dtype=dt, device=dev)
+                for k, (s, dt) in shapes.items()}
+        for key in _DONE_KEYS:
+            root[key] = torch.zeros((n, t, 1), dtype=torch.bool, device=dev)
+        for key in ("action", *self._dist_names):
+            root[key] = torch.empty((n, t, d), dtype=torch.float32, device=dev)
+        root["action_log_prob"] = torch.empty((n, t), dtype=torch.float32, device=dev)
+        root["traj_ids"] = torch.empty((n, t), dtype=torch.int64, device=dev)
+        nxt = {k: torch.empty((n, t, *s), dtype=dt, device=dev)
+               for k, (s, dt) in shapes.items()}
+        nxt["reward"] = torch.empty((n, t, 1), dtype=torch.float32, device=dev)
+        for key in _DONE_KEYS:
+            nxt[key] = torch.empty((n, t, 1), dtype=torch.bool, device=dev)
+        return root, nxt
+
+    def next(self) -> TensorDict:
+        """Collects one batch (``frames_per_batch`` steps)."""
+        root_buf, next_buf = self._allocate()
+        self._collect(root_buf, next_buf)
+        traj = root_buf.pop("traj_ids")
+        batch = TensorDict(root_buf, batch_size=[self.num_envs, self.steps_per_batch],
+                           device=None)
+        batch.set("next", TensorDict(next_buf, batch_size=batch.batch_size))
+        batch.set("collector", TensorDict({"traj_ids": traj},
+                                          batch_size=batch.batch_size))
+        return batch
+
+    def _collect(self, root_buf: dict, next_buf: dict) -> None:
+        base = self._base
+        for t in range(self.steps_per_batch):
+            root = self._root
+            action, env_action, *params, log_prob = self._act(root[specs.OBSERVATION])
+            for key in _OBS_KEYS:
+                root_buf[key][:, t] = torch.from_numpy(root[key])
+            root_buf["action"][:, t] = action
+            for name, value in zip(self._dist_names, params):
+                root_buf[name][:, t] = value
+            root_buf["action_log_prob"][:, t] = log_prob
+            root_buf["traj_ids"][:, t] = self._traj_ids
+            out = base.step_arrays(env_action)
+            for key in _NEXT_KEYS:
+                next_buf[key][:, t] = torch.from_numpy(out[key])
+            self._root = self._after_step(out)
+
+    def _after_step(self, out: dict) -> dict:
+        """Resets the environments that are done; the next step's root observation
+        (torchrl's step_and_maybe_reset, and its new trajectory ids in env order)."""
+        done = out["done"][:, 0]
+        if not done.any():
+            return out
+        self._base.reset_slots(done)
+        self._traj_ids[torch.from_numpy(done)] = self._new_traj_ids(int(done.sum()))
+        return self._base.observation_arrays()
