@@ -5,12 +5,18 @@
 
 Measures, in one run on this machine, in control steps (frames) per second:
   1. R: raw ``mj_step`` of the task's own compiled model, same substeps, one core;
+     1b. the same in one process per core at once: the physics ceiling of the machine
+     (below R x cores where cores share a physical core or memory bandwidth);
   2. composer ``env.step``, one core;
   3. the TorchRL env as training builds it (batched), one process, one physics thread;
   4. C: the training collector exactly as ``train.py`` builds it (from ``conf/``), with
      the real policy in the loop, using every core as training does;
+     4b. the same with ``collector.backend=torchrl`` (torchrl's Collector), for
+     comparison;
   5. one PPO iteration, split into collection and update time;
-and the ratios 3/R and C/(R x cores). Prints a table and writes JSON.
+     5b. the update at the paper's batch (300,000 steps, minibatch 50,000, 30 epochs):
+     GAE over the whole batch plus one epoch, timed, the epoch counted 30 times;
+and the ratios 3/R, C/(R x cores) and C/ceiling. Prints a table and writes JSON.
 """
 
 from __future__ import annotations
@@ -48,8 +54,14 @@ class BenchConfig:
     """PPO minibatch size of the timed iteration (the paper: 50,000 of 300,000)."""
     epochs: int = 30
     """PPO epochs of the timed iteration."""
+    torchrl_frames: int = 20000
+    """Frames to collect when timing torchrl's Collector (stage 4b; 0 skips it)."""
     skip_iteration: bool = False
-    """Skip stage 5."""
+    """Skip stages 5 and 5b."""
+    paper_frames: int = 300000
+    """The batch of stage 5b (the paper's)."""
+    paper_minibatch_size: int = 50000
+    """The minibatch of stage 5b (the paper's)."""
     out: Optional[str] = "bench.json"
     """Where the JSON is written (null to skip)."""
     seed: int = 0
@@ -77,6 +89,21 @@ def bench_raw(task_name: str, seconds: float, seed: int = 0) -> float:
         if not np.isfinite(data.qpos).all():
             mujoco.mj_copyData(data, model, env.physics.data.ptr)
     return n / (time.perf_counter() - start)
+
+
+def _raw_worker(args: tuple[str, float, int]) -> float:
+    return bench_raw(*args)
+
+
+def bench_raw_all_cores(task_name: str, seconds: float, cores: int,
+                        seed: int = 0) -> float:
+    """Total control steps/s of :func:`bench_raw` in ``cores`` processes at once."""
+    import multiprocessing as mp
+    if cores <= 1:
+        return bench_raw(task_name, seconds, seed)
+    with mp.get_context("spawn").Pool(cores) as pool:
+        return float(sum(pool.map(_raw_worker, [(task_name, seconds, seed + i)
+                                                for i in range(cores)])))
 
 
 def bench_composer(task_name: str, seconds: float, seed: int = 0) -> float:
@@ -116,36 +143,40 @@ def bench_torchrl_env(task_name: str, num_envs: int, seconds: float,
     return n / (time.perf_counter() - start)
 
 
-def _training_config(cfg: "BenchConfig"):
+def _training_config(cfg: "BenchConfig", *extra: str):
     """The config ``train.py experiment=paper env=...`` would run, with bench overrides."""
     from neural_homeostat.training.timing import compose_config
     overrides = [f"env={cfg.env}", "experiment=paper", f"seed={cfg.seed}",
                  f"collector.num_envs={cfg.num_envs}", f"collector.workers={cfg.workers}"]
-    return compose_config(*overrides)
+    if cfg.workers > 1:
+        overrides.append("collector.backend=torchrl")
+    return compose_config(*overrides, *extra)
 
 
-def bench_collector(cfg: "BenchConfig") -> float:
-    """Frames/s of the training collector (as ``train.py`` builds it) with the policy."""
+def bench_collector(cfg: "BenchConfig", *extra: str, frames: int | None = None) -> float:
+    """Frames/s of the training collector (as ``train.py`` builds it, with ``extra``
+    overrides) with the policy in the loop, over ``frames`` (``collector_frames``)."""
     import torch
     from neural_homeostat.training import factories
+    from neural_homeostat.training.loop import torch_threads
 
-    tcfg = _training_config(cfg)
+    frames = cfg.collector_frames if frames is None else frames
+    tcfg = _training_config(cfg, *extra)
     env_fn = factories.env_maker(tcfg)
     obs_dim, act_dim = factories.env_sizes(env_fn)
     actor, _ = factories.make_models(tcfg.agent, obs_dim, act_dim, torch.device("cpu"))
     # Batches as large as the measurement allows: training collects 300,000 at once.
     n_envs = int(tcfg.collector.num_envs)
-    tcfg.collector.frames_per_batch = max(n_envs, cfg.collector_frames // 3 // n_envs
-                                          * n_envs)
+    tcfg.collector.frames_per_batch = max(n_envs, frames // 3 // n_envs * n_envs)
     collector = factories.make_collector(tcfg.collector, env_fn, actor,
                                          torch.device("cpu"), cfg.seed)
-    it = iter(collector)
-    next(it)  # warm-up: process start, first resets
-    n, start = 0, time.perf_counter()
-    with torch.no_grad():
-        while n < cfg.collector_frames:
+    with torch_threads(tcfg.threads.collect), torch.no_grad():
+        it = iter(collector)
+        next(it)  # warm-up: process start, first resets
+        n, start = 0, time.perf_counter()
+        while n < frames:
             n += next(it).numel()
-    rate = n / (time.perf_counter() - start)
+        rate = n / (time.perf_counter() - start)
     collector.shutdown()
     return rate
 
@@ -158,13 +189,57 @@ def bench_iteration(cfg: BenchConfig, workers: int) -> dict[str, float]:
                               num_envs=cfg.num_envs, workers=workers, seed=cfg.seed)
 
 
+def bench_paper_update(cfg: BenchConfig) -> dict[str, float]:
+    """The update of one paper-sized iteration: GAE over ``paper_frames`` steps and
+    the PPO epochs on minibatches of ``paper_minibatch_size``, as training runs them.
+
+    The batch is synthetic (random observations, the policy's own actions and
+    log-probs); costs do not depend on the values. GAE and one epoch are timed and
+    the epoch is counted ``agent.epochs`` times.
+    """
+    import torch
+    from tensordict import TensorDict
+    from neural_homeostat.training import factories
+    from neural_homeostat.training.loop import ppo_update, torch_threads
+
+    tcfg = _training_config(cfg)
+    env_fn = factories.env_maker(tcfg)
+    obs_dim, act_dim = factories.env_sizes(env_fn)
+    torch.manual_seed(cfg.seed)
+    learner = factories.make_learner(tcfg.agent, obs_dim, act_dim, torch.device("cpu"))
+    n_envs = int(tcfg.collector.num_envs)
+    shape = (n_envs, cfg.paper_frames // n_envs)
+    flags = {k: torch.zeros(*shape, 1, dtype=torch.bool)
+             for k in ("done", "terminated", "truncated")}
+    batch = TensorDict({"observation": torch.randn(*shape, obs_dim),
+                        "next": TensorDict({"observation": torch.randn(*shape, obs_dim),
+                                            "reward": torch.randn(*shape, 1), **flags},
+                                           batch_size=shape)}, batch_size=shape)
+    with torch.no_grad():
+        learner.actor(batch)
+    agent = tcfg.agent.copy()
+    agent.minibatch_size, epochs, agent.epochs = cfg.paper_minibatch_size, agent.epochs, 1
+    with torch_threads(tcfg.threads.learn):
+        start = time.perf_counter()
+        with torch.no_grad():
+            learner.gae(batch)
+        gae_s = time.perf_counter() - start
+        start = time.perf_counter()
+        ppo_update(batch, learner, agent)
+        epoch_s = time.perf_counter() - start - gae_s
+    return {"frames": cfg.paper_frames, "minibatch_size": cfg.paper_minibatch_size,
+            "epochs": int(epochs), "gae_s": gae_s, "epoch_s": epoch_s,
+            "update_s": gae_s + int(epochs) * epoch_s}
+
+
 def run(cfg: BenchConfig) -> dict:
     from neural_homeostat.envs.batched import available_cores
     cores = available_cores()
     workers = cfg.workers
     from tqdm import tqdm
-    stages = ["raw", "composer", "torchrl_env", "collector"] + (
-        [] if cfg.skip_iteration else ["iteration"])
+    stages = ["raw", "raw_all_cores", "composer", "torchrl_env", "collector"] + (
+        ["collector_torchrl"] if cfg.torchrl_frames and cfg.workers <= 1 else []) + (
+        [] if cfg.skip_iteration else ["iteration", "paper_update"])
     res: dict = {"env": cfg.env, "cores": cores, "workers": workers,
                  "num_envs": cfg.num_envs, "machine": platform.platform(),
                  "processor": platform.processor() or platform.machine(),
@@ -174,6 +249,9 @@ def run(cfg: BenchConfig) -> dict:
         bar.set_postfix_str(stage)
         if stage == "raw":
             res["raw_steps_per_s"] = bench_raw(cfg.env, cfg.seconds, cfg.seed)
+        elif stage == "raw_all_cores":
+            res["raw_all_cores_steps_per_s"] = bench_raw_all_cores(
+                cfg.env, cfg.seconds, cores, cfg.seed)
         elif stage == "composer":
             res["composer_steps_per_s"] = bench_composer(cfg.env, cfg.seconds, cfg.seed)
         elif stage == "torchrl_env":
@@ -181,11 +259,23 @@ def run(cfg: BenchConfig) -> dict:
                 cfg.env, cfg.num_envs, cfg.seconds, cfg.seed)
         elif stage == "collector":
             res["collector_steps_per_s"] = bench_collector(cfg)
+        elif stage == "collector_torchrl":
+            res["collector_torchrl_steps_per_s"] = bench_collector(
+                cfg, "collector.backend=torchrl", frames=cfg.torchrl_frames)
         elif stage == "iteration":
             res["iteration"] = bench_iteration(cfg, workers)
+        elif stage == "paper_update":
+            res["paper_update"] = bench_paper_update(cfg)
     raw = res["raw_steps_per_s"]
     res["ratio_env_over_raw"] = res["torchrl_env_steps_per_s"] / raw
     res["ratio_collector_over_raw_cores"] = res["collector_steps_per_s"] / (raw * cores)
+    res["ratio_collector_over_ceiling"] = (res["collector_steps_per_s"]
+                                           / res["raw_all_cores_steps_per_s"])
+    if "paper_update" in res:
+        paper = res["paper_update"]
+        paper["collect_s"] = paper["frames"] / res["collector_steps_per_s"]
+        paper["update_fraction"] = paper["update_s"] / (paper["update_s"]
+                                                        + paper["collect_s"])
     return res
 
 
@@ -193,18 +283,25 @@ def format_table(res: dict) -> str:
     raw = res["raw_steps_per_s"]
     rows = [
         ("1 raw mj_step (R), 1 core", res["raw_steps_per_s"], 1.0),
+        (f"1b raw mj_step, {res['cores']} processes at once (ceiling)",
+         res["raw_all_cores_steps_per_s"], res["raw_all_cores_steps_per_s"] / raw),
         ("2 composer env.step, 1 core", res["composer_steps_per_s"],
          res["composer_steps_per_s"] / raw),
         (f"3 TorchRL env (batched x{res['num_envs']}), 1 process",
          res["torchrl_env_steps_per_s"], res["ratio_env_over_raw"]),
-        (f"4 collector + policy (C), workers={res['workers']}",
+        (f"4 training collector + policy (C), workers={res['workers']}",
          res["collector_steps_per_s"], res["collector_steps_per_s"] / raw),
     ]
+    if "collector_torchrl_steps_per_s" in res:
+        rows.append(("4b the same with torchrl's Collector",
+                     res["collector_torchrl_steps_per_s"],
+                     res["collector_torchrl_steps_per_s"] / raw))
     lines = [f"env={res['env']}  cores={res['cores']}  ({res['processor']})",
-             f"{'stage':<44}{'steps/s':>10}{'x R':>8}"]
-    lines += [f"{name:<44}{rate:>10.0f}{ratio:>8.2f}" for name, rate, ratio in rows]
+             f"{'stage':<50}{'steps/s':>10}{'x R':>8}"]
+    lines += [f"{name:<50}{rate:>10.0f}{ratio:>8.2f}" for name, rate, ratio in rows]
     lines.append(f"ratio 3/R = {res['ratio_env_over_raw']:.2f}   "
-                 f"C/(R x cores) = {res['ratio_collector_over_raw_cores']:.2f}")
+                 f"C/(R x cores) = {res['ratio_collector_over_raw_cores']:.2f}   "
+                 f"C/ceiling = {res['ratio_collector_over_ceiling']:.2f}")
     it = res.get("iteration")
     if it:
         total = it["collect_s"] + it["update_s"]
@@ -212,6 +309,14 @@ def format_table(res: dict) -> str:
                      f"{it['minibatch_size']}, {it['epochs']} epochs): collect "
                      f"{it['collect_s']:.1f} s + update {it['update_s']:.1f} s "
                      f"(update {100 * it['update_s'] / total:.0f}% of the iteration)")
+    paper = res.get("paper_update")
+    if paper:
+        lines.append(f"5b paper iteration ({paper['frames']} frames, minibatch "
+                     f"{paper['minibatch_size']}, {paper['epochs']} epochs): collect "
+                     f"{paper['collect_s']:.0f} s at C + update {paper['update_s']:.0f} s "
+                     f"(GAE {paper['gae_s']:.1f} s + {paper['epochs']} x "
+                     f"{paper['epoch_s']:.2f} s; update "
+                     f"{100 * paper['update_fraction']:.0f}% of the iteration)")
     return "\n".join(lines)
 
 

@@ -10,17 +10,36 @@ from neural_homeostat import bench
 def test_bench_writes_every_stage_and_the_ratios(tmp_path, capsys):
     out = tmp_path / "bench.json"
     bench.main(["env=trp", "seconds=0.3", "num_envs=2", "collector_frames=200",
-                "skip_iteration=true", f"out={out}"])
+                "torchrl_frames=100", "skip_iteration=true", f"out={out}"])
     res = json.loads(out.read_text())
-    for key in ("raw_steps_per_s", "composer_steps_per_s", "torchrl_env_steps_per_s",
-                "collector_steps_per_s"):
+    for key in ("raw_steps_per_s", "raw_all_cores_steps_per_s", "composer_steps_per_s",
+                "torchrl_env_steps_per_s", "collector_steps_per_s",
+                "collector_torchrl_steps_per_s"):
         assert res[key] > 0
     assert res["ratio_env_over_raw"] == pytest.approx(
         res["torchrl_env_steps_per_s"] / res["raw_steps_per_s"])
     assert res["ratio_collector_over_raw_cores"] == pytest.approx(
         res["collector_steps_per_s"] / (res["raw_steps_per_s"] * res["cores"]))
+    assert res["ratio_collector_over_ceiling"] == pytest.approx(
+        res["collector_steps_per_s"] / res["raw_all_cores_steps_per_s"])
     table = capsys.readouterr().out
     assert "1 raw mj_step (R), 1 core" in table and "C/(R x cores)" in table
+    assert "4b the same with torchrl's Collector" in table and "C/ceiling" in table
+
+
+def test_the_paper_update_counts_gae_once_and_the_epoch_thirty_times():
+    cfg = bench.BenchConfig(env="trp", num_envs=2, paper_frames=400,
+                            paper_minibatch_size=200)
+    paper = bench.bench_paper_update(cfg)
+    assert paper["epochs"] == 30 and paper["gae_s"] > 0 and paper["epoch_s"] > 0
+    assert paper["update_s"] == pytest.approx(paper["gae_s"] + 30 * paper["epoch_s"])
+    res = {"env": "trp", "cores": 2, "processor": "x", "num_envs": 2, "workers": 0,
+           "raw_steps_per_s": 100.0, "raw_all_cores_steps_per_s": 150.0,
+           "composer_steps_per_s": 50.0, "torchrl_env_steps_per_s": 80.0,
+           "collector_steps_per_s": 120.0, "ratio_env_over_raw": 0.8,
+           "ratio_collector_over_raw_cores": 0.6, "ratio_collector_over_ceiling": 0.8,
+           "paper_update": dict(paper, collect_s=10.0, update_fraction=0.25)}
+    assert "update 25% of the iteration" in bench.format_table(res)
 
 
 def test_one_iteration_is_split_into_collection_and_update():

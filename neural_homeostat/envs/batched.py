@@ -196,6 +196,8 @@ class BatchedHomeostatEnv(EnvBase):
         self._food_kind = self._task.food_kind
         self._points = self._task.lattice
         self._data = [mujoco.MjData(self._model) for _ in range(num_envs)]
+        # Views into each MjData's own buffers (they never move): no lookups per step.
+        self._views = [(d.ctrl, d.qpos, d.qvel) for d in self._data]
         self._body = _BODIES[task](self._task, num_envs)
         n_food = len(self._food_kind)
         self._food_xy = np.zeros((num_envs, n_food, 2))
@@ -333,11 +335,11 @@ class BatchedHomeostatEnv(EnvBase):
         threads: every slot owns its ``MjData`` and its rows of the arrays)."""
         model, substeps = self._model, self._cfg.physics.substeps
         for i in range(lo, hi):
-            d = self._data[i]
-            d.ctrl[:] = motors[i]
+            d, (ctrl, qpos, qvel) = self._data[i], self._views[i]
+            ctrl[:] = motors[i]
             mujoco.mj_step(model, d, substeps)
-            self._qpos[i] = d.qpos
-            self._qvel[i] = d.qvel
+            self._qpos[i] = qpos
+            self._qvel[i] = qvel
             w = d.warning
             if w[_BADQACC].number or w[_BADQVEL].number or w[_BADQPOS].number:
                 diverged[i] = True

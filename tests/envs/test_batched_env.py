@@ -166,3 +166,30 @@ def test_physics_threads_do_not_change_the_results():
         assert torch.equal(outs[0]["reward"], outs[1]["reward"])
     for env in envs:
         env.close()
+
+
+def _blow_up(data, how: str) -> None:
+    if how == "qvel_nan":
+        data.qvel[:] = np.nan
+    elif how == "qpos_nan":
+        data.qpos[:] = np.nan
+    elif how == "force_huge":  # a finite state that diverges inside the step
+        data.xfrc_applied[:] = 1e30
+
+
+@pytest.mark.parametrize("how", ["qvel_nan", "qpos_nan", "force_huge"])
+def test_diverged_physics_ends_only_that_slots_episode_and_its_reset_is_clean(how):
+    env = BatchedHomeostatEnv("trp", RewardConfig.named("shaped"), num_envs=3, seed=0)
+    env.reset()
+    _blow_up(env.data[1], how)
+    zeros = np.zeros((3, env.action_dim))
+    out = env.step_arrays(zeros)
+    assert out["physics_error"][:, 0].tolist() == [False, True, False]
+    assert out["done"][:, 0].tolist() == [False, True, False]
+    assert out["reward"][1, 0] == 0.0 and out["eaten"][1].sum() == 0
+    assert np.isfinite(out["observation"]).all()
+    env.reset_slots(out["done"][:, 0])
+    for _ in range(3):
+        out = env.step_arrays(zeros)
+        assert not out["physics_error"].any() and not out["done"].any()
+    np.testing.assert_array_equal(env.data[1].xfrc_applied, 0.0)
