@@ -22,7 +22,7 @@ reward:                      # r_cost, shared by every reward (SPEC 4)
 
 collector:
   workers: 0                 # 0/1: in-process Collector; n >= 2: MultiSyncCollector
-  reset_each_iteration: false  # true: exact resume, but no episode outlives an iteration
+  reset_each_iteration: false  # true: no episode outlives an iteration (the paper: false)
   max_episode_steps: null    # no time limit in training
   physics_threads: 0         # threads stepping physics per env batch; 0: auto (cores)
   backend: fast              # fast (in-process, batched env) or torchrl (its collectors)

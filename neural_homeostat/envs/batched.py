@@ -33,6 +33,9 @@ from neural_homeostat.homeostasis.thermal import kelvin_to_celsius
 from neural_homeostat.registry import load
 
 _BADQACC, _BADQVEL, _BADQPOS = PHYSICS_WARNINGS
+_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+"""The part of ``MjData`` that determines the next steps (state, controls, forces,
+warm start)."""
 
 
 def available_cores() -> int:
@@ -53,9 +56,23 @@ def quat_yaw(quat: np.ndarray) -> np.ndarray:
 class BodyState:
     """Batched internal state of one task family; see :func:`body_state_for`."""
 
+    STATE: tuple[str, ...] = ()
+    """Names of the ``(num_envs, ...)`` float arrays that are the whole state."""
+
     def __init__(self, task, num_envs: int) -> None:
         self.task = task
         self.num_envs = num_envs
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        return {name: torch.from_numpy(getattr(self, name).copy()) for name in self.STATE}
+
+    def load_state_dict(self, state: Mapping[str, torch.Tensor]) -> None:
+        for name in self.STATE:
+            value = np.asarray(state[name], dtype=np.float64)
+            if value.shape != getattr(self, name).shape:
+                raise ValueError(f"body state {name!r} has shape {value.shape}, "
+                                 f"expected {getattr(self, name).shape}")
+            setattr(self, name, value.copy())
 
     def load(self, i: int) -> None:
         """Copies the composer task's internal state into slot ``i`` after a reset."""
@@ -72,6 +89,8 @@ class BodyState:
 
 class NutrientBody(BodyState):
     """TRP: one nutrient per food kind, eq. 5."""
+
+    STATE = ("x",)
 
     def __init__(self, task, num_envs: int) -> None:
         super().__init__(task, num_envs)
@@ -92,6 +111,8 @@ class NutrientBody(BodyState):
 
 class ThermalBody(BodyState):
     """Thermal task: one nutrient and the core temperature (eq. 6, RK4, action held)."""
+
+    STATE = ("nutrient", "tau_k", "q_sun")
 
     def __init__(self, task, num_envs: int) -> None:
         super().__init__(task, num_envs)
@@ -277,6 +298,56 @@ class BatchedHomeostatEnv(EnvBase):
     def _tensordict(self, arrays: Mapping[str, np.ndarray]) -> TensorDict:
         return TensorDict({k: torch.from_numpy(v) for k, v in arrays.items()},
                           batch_size=self.batch_size, device=self.device)
+
+    # -------------------------------------------------------------------- state
+    def state_dict(self) -> dict[str, Any]:
+        """Every slot's dynamic state: MuJoCo's integration state, the food, the body,
+        the counters and the random streams (tensors, numbers and lists only).
+
+        Loaded with :meth:`load_state_dict` into an env built with the same arguments,
+        the following steps and resets are exactly those this env would have taken.
+        """
+        size = mujoco.mj_stateSize(self._model, _STATE_SPEC)
+        physics = np.empty((self.num_envs, size))
+        for i, d in enumerate(self._data):
+            mujoco.mj_getState(self._model, d, physics[i], _STATE_SPEC)
+        random = []
+        for rs in self._rs:
+            _, keys, pos, has_gauss, gauss = rs.get_state(legacy=True)
+            random.append([torch.from_numpy(keys.astype(np.int64)), int(pos),
+                           int(has_gauss), float(gauss)])
+        return {"physics": torch.from_numpy(physics),
+                "food_xy": torch.from_numpy(self._food_xy.copy()),
+                "steps": torch.from_numpy(self._steps.copy()),
+                "last_eaten": torch.from_numpy(self._last_eaten.copy()),
+                "physics_error": torch.from_numpy(self._physics_error.copy()),
+                "body": self._body.state_dict(), "random": random,
+                "slot_seeds": list(self.slot_seeds)}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restores what :meth:`state_dict` saved.
+
+        Raises:
+          ValueError: the state is of an env with another number of slots or model.
+        """
+        physics = np.asarray(state["physics"], dtype=np.float64)
+        size = mujoco.mj_stateSize(self._model, _STATE_SPEC)
+        if physics.shape != (self.num_envs, size):
+            raise ValueError(f"env state of shape {physics.shape} does not fit this env "
+                             f"({self.num_envs} slots, physics state size {size})")
+        self._body.load_state_dict(state["body"])
+        for i, d in enumerate(self._data):
+            mujoco.mj_setState(self._model, d, physics[i], _STATE_SPEC)
+            self._qpos[i] = d.qpos
+            self._qvel[i] = d.qvel
+        self._food_xy = np.asarray(state["food_xy"], dtype=np.float64).copy()
+        self._steps = np.asarray(state["steps"], dtype=np.int64).copy()
+        self._last_eaten = np.asarray(state["last_eaten"], dtype=np.int64).copy()
+        self._physics_error = np.asarray(state["physics_error"], dtype=bool).copy()
+        self.slot_seeds = [int(s) for s in state["slot_seeds"]]
+        for rs, (keys, pos, has_gauss, gauss) in zip(self._rs, state["random"]):
+            rs.set_state(("MT19937", np.asarray(keys).astype(np.uint32), int(pos),
+                          int(has_gauss), float(gauss)))
 
     # ------------------------------------------------------------------- resets
     def _reset_slot(self, i: int) -> None:

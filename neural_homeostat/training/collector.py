@@ -2,13 +2,13 @@
 TensorDicts.
 
 TorchRL's :class:`~torchrl.collectors.Collector` builds, validates, copies and stacks
-TensorDicts at every step; with the paper's 10 environments per step that costs about as
-much as the physics. :class:`BatchCollector` drives
+TensorDicts at every step. :class:`BatchCollector` drives
 :meth:`~neural_homeostat.envs.batched.BatchedHomeostatEnv.step_arrays` and the actor's
 own network directly, writes every step into preallocated tensors, and returns the
 batch torchrl's Collector would return: the same keys, shapes and dtypes and, for the
 same seeds and the same torch random state, the same values (a test holds the two to
-exact equality, resets included).
+exact equality, resets included). With the paper's 10 environments on 2 cores it
+collects about 1.1 x as fast as torchrl's Collector over the same env.
 
 The physics of a step runs in the env's physics threads (MuJoCo releases the GIL);
 the policy, the homeostat and the bookkeeping run in this thread, vectorised over the
@@ -55,9 +55,8 @@ def _policy_parts(policy) -> tuple[torch.nn.Module, type, dict, list[str]]:
     probabilistic actor made of one TensorDictModule and one probabilistic module."""
     if isinstance(policy, ProbabilisticTensorDictSequential) and len(policy.module) == 2:
         net_module, dist_module = policy.module
-        in_keys = [k for k in net_module.in_keys]
-        if in_keys == [specs.OBSERVATION] and list(net_module.out_keys) == list(
-                dist_module.in_keys):
+        if (list(net_module.in_keys) == [specs.OBSERVATION]
+                and list(net_module.out_keys) == list(dist_module.in_keys)):
             names = list(getattr(dist_module, "dist_keys", dist_module.in_keys))
             return (net_module.module, dist_module.distribution_class,
                     dict(dist_module.distribution_kwargs or {}), names)
@@ -135,6 +134,19 @@ class BatchCollector:
         self._base.reset_slots()
         self._root = self._base.observation_arrays()
         self._traj_ids = self._new_traj_ids(self.num_envs)
+
+    def state_dict(self) -> dict:
+        """The environments' state and the trajectory ids (for an exact resume)."""
+        return {"env": self._base.state_dict(), "traj_ids": self._traj_ids.clone(),
+                "next_traj": self._next_traj}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Continues from :meth:`state_dict`: the next batch is the one the saved
+        collector would have collected next (for the same policy and torch state)."""
+        self._base.load_state_dict(state["env"])
+        self._traj_ids = state["traj_ids"].clone()
+        self._next_traj = int(state["next_traj"])
+        self._root = self._base.observation_arrays()
 
     def update_policy_weights_(self, *args, **kwargs) -> None:
         """Nothing to do: the collector uses the training process's policy itself."""

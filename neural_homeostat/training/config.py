@@ -161,13 +161,15 @@ class CollectorConfig:
     frames_per_batch: int = MISSING
     """Environment steps per iteration, all environments together."""
     workers: int = MISSING
-    """Collector processes: 0 or 1 collects in the training process (torchrl
-    Collector); n >= 2 uses MultiSyncCollector, num_envs / n environments each."""
+    """Collector processes: 0 or 1 collects in the training process (see backend);
+    n >= 2 uses torchrl's MultiSyncCollector, num_envs / n environments each."""
     reset_each_iteration: bool = MISSING
     """Start fresh episodes, seeded from (seed, iteration), at every iteration: an
-    iteration's data then depend only on the parameters and (seed, iteration), and a
-    resumed run repeats an uninterrupted one exactly. False (the paper): episodes run
-    on across iterations, and a resumed run restarts its episodes."""
+    iteration's data then depend only on the parameters and (seed, iteration). False
+    (the paper): episodes run on across iterations, and the checkpoint holds the
+    environments' state (backend fast). A resumed run repeats an uninterrupted one
+    exactly either way, except with backend torchrl and False, where it restarts its
+    episodes."""
     max_episode_steps: Optional[int] = MISSING
     """Cap on a training episode (a truncation), in control steps; null: none."""
     physics_threads: int = MISSING

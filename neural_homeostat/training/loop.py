@@ -17,10 +17,11 @@ One iteration (SPEC 5):
 Every iteration re-seeds torch from (seed, iteration). With
 ``collector.reset_each_iteration`` the environments are re-seeded and reset too, so
 iteration k depends only on the parameters and optimiser state it starts from and on
-(seed, k), and resuming from a checkpoint repeats an uninterrupted run exactly. Without
-it (the paper's way), episodes run on across iterations; the checkpoint does not hold
-the environments' physical state, so a resumed run carries over the networks, the
-optimiser and the counters but starts fresh episodes (seeded from (seed, iteration)).
+(seed, k). Without it (the paper's way), episodes run on across iterations and the
+checkpoint holds the training environments' state too (physics, food, bodies, random
+streams; ``collector.backend=fast``). Either way resuming from a checkpoint repeats an
+uninterrupted run exactly. (With ``collector.backend=torchrl`` and episodes running on,
+the environments' state is not saved and a resumed run starts fresh episodes.)
 """
 
 from __future__ import annotations
@@ -258,13 +259,35 @@ class Progress:
 
 
 def checkpoint_payload(progress: Progress, learner: factories.Learner, cfg: DictConfig,
-                       seeds: dict[str, int]) -> dict[str, Any]:
-    """Everything :func:`train` needs to continue the run (see ``checkpoint``)."""
-    return {"iteration": progress.iteration, "frames": progress.frames,
-            **learner.state_dict(),
-            "counters": dataclasses.asdict(progress.counters),
-            "recent_lengths": list(progress.recent), "rng": ckpt.rng_state(),
-            "seeds": seeds, "config": _container(cfg)}
+                       seeds: dict[str, int], collector=None) -> dict[str, Any]:
+    """Everything :func:`train` needs to continue the run (see ``checkpoint``), with
+    the state of the training environments when ``collector`` can give it."""
+    payload = {"iteration": progress.iteration, "frames": progress.frames,
+               **learner.state_dict(),
+               "counters": dataclasses.asdict(progress.counters),
+               "recent_lengths": list(progress.recent), "rng": ckpt.rng_state(),
+               "seeds": seeds, "config": _container(cfg)}
+    if collector is not None and hasattr(collector, "state_dict") and not (
+            cfg.collector.reset_each_iteration):
+        payload["collector"] = collector.state_dict()
+    return payload
+
+
+def restore_collector(collector, state: dict[str, Any] | None, cfg: DictConfig) -> None:
+    """Puts the training environments back where the checkpoint left them, if it holds
+    their state; otherwise (torchrl's collectors, or an older checkpoint) the resumed
+    run starts fresh episodes, and says so."""
+    if state is None or cfg.collector.reset_each_iteration:
+        return
+    if "collector" in state and hasattr(collector, "load_state_dict"):
+        try:
+            collector.load_state_dict(state["collector"])
+        except (KeyError, ValueError) as err:
+            raise ckpt.CheckpointError(f"the checkpoint's environment state does not "
+                                       f"fit this run: {err}") from None
+        return
+    log.info("the checkpoint holds no environment state: the training episodes "
+             "start afresh")
 
 
 def restore(state: dict[str, Any], learner: factories.Learner) -> Progress:
@@ -329,9 +352,9 @@ def train(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     seeds = {"seed": int(cfg.seed), "env_root": int(env_root),
              "train_env": derive_seed(env_root, Stream.TRAIN_ENV, start)}
 
-    def save_checkpoint() -> None:
+    def save_checkpoint(collector=None) -> None:
         path = ckpt.save(ckpt.checkpoint_dir(run_dir) / ckpt.LAST,
-                         checkpoint_payload(progress, learner, cfg, seeds))
+                         checkpoint_payload(progress, learner, cfg, seeds, collector))
         k, every = progress.iteration, cfg.checkpoint.interval
         if every and k and k % every == 0:
             shutil.copyfile(path, path.with_name(f"iter_{k:05d}.pt"))
@@ -350,6 +373,7 @@ def train(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     if not cfg.collector.reset_each_iteration:
         collector.set_seed(seeds["train_env"])
         collector.reset()
+        restore_collector(collector, state, cfg)
     eval_env = env_fn(cfg.eval.episodes, derive_seed(env_root, Stream.EVAL_ENV),
                       cfg.eval.max_steps)
 
@@ -373,7 +397,7 @@ def train(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
                                               device)
                         row.update(result.metrics())
                     logger.log(row)
-                    save_checkpoint()
+                    save_checkpoint(collector)
                     bar.set_postfix(fps=f"{row['train/fps']:.0f}",
                                     ep_len=f"{progress.recent_length:.0f}", refresh=False)
                     bar.update(1)

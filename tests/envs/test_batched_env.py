@@ -193,3 +193,39 @@ def test_diverged_physics_ends_only_that_slots_episode_and_its_reset_is_clean(ho
         out = env.step_arrays(zeros)
         assert not out["physics_error"].any() and not out["done"].any()
     np.testing.assert_array_equal(env.data[1].xfrc_applied, 0.0)
+
+
+def test_a_loaded_state_continues_exactly_as_the_saved_env_would():
+    def make():
+        return BatchedHomeostatEnv("trp", RewardConfig.named("shaped"), num_envs=3,
+                                   seed=4, task_overrides=BUSY_TRP)
+
+    def run(env, rs, steps):
+        outs = []
+        for _ in range(steps):
+            out = env.step_arrays(rs.uniform(-1, 1, (3, env.action_dim)))
+            env.reset_slots(out["done"][:, 0])
+            outs.append(out)
+        return outs
+
+    saved, other = make(), make()
+    saved.reset()
+    other.set_seed(99)
+    other.reset()
+    run(saved, np.random.RandomState(0), 150)  # meals, respawns and deaths
+    other.load_state_dict(saved.state_dict())
+    for key, value in saved.observation_arrays().items():
+        np.testing.assert_array_equal(other.observation_arrays()[key], value)
+    a = run(saved, np.random.RandomState(1), 200)
+    b = run(other, np.random.RandomState(1), 200)
+    assert sum(int(o["done"].sum()) for o in a) >= 2
+    for x, y in zip(a, b):
+        for key in x:
+            np.testing.assert_array_equal(x[key], y[key])
+
+
+def test_a_state_of_another_env_is_refused():
+    small = BatchedHomeostatEnv("trp", RewardConfig.named("shaped"), num_envs=2)
+    large = BatchedHomeostatEnv("trp", RewardConfig.named("shaped"), num_envs=3)
+    with pytest.raises(ValueError, match="does not fit this env"):
+        large.load_state_dict(small.state_dict())

@@ -149,9 +149,12 @@ def test_another_error_is_not_taken_for_a_ctrl_c(compose_config, tmp_path, monke
         train(compose_config(), tmp_path)
 
 
+@pytest.mark.parametrize("reset_each_iteration", ["true", "false"])
 def test_a_resumed_run_repeats_an_uninterrupted_one_exactly(compose_config, tmp_path,
-                                                            monkeypatch):
-    overrides = ("iterations=3", "collector.reset_each_iteration=true",
+                                                            monkeypatch,
+                                                            reset_each_iteration):
+    # Fast hunger: episodes end (and restart) inside iterations and across the resume.
+    overrides = ("iterations=3", f"collector.reset_each_iteration={reset_each_iteration}",
                  "env.nutrient_decay=0.03")
     train(compose_config(*overrides), tmp_path / "straight")
     interrupt_at(monkeypatch, 2)
@@ -251,3 +254,25 @@ def test_workers_collect_with_a_multi_process_collector(compose_config, tmp_path
     m = pd.read_csv(tmp_path / "metrics.csv")
     assert list(m["frames"]) == [256] and not math.isnan(m["loss/total"].iloc[0])
     assert summary["iteration"] == 1
+
+
+@pytest.mark.parametrize("damage, error", [("drop", None), ("break", "environment state")])
+def test_a_checkpoint_without_a_usable_env_state(compose_config, tmp_path, monkeypatch,
+                                                 damage, error):
+    interrupt_at(monkeypatch, 1)
+    with pytest.raises(TrainingInterrupted):
+        train(compose_config("iterations=2"), tmp_path)
+    monkeypatch.undo()
+    path = tmp_path / "checkpoints" / "last.pt"
+    state = ckpt.load(path)
+    assert state["collector"]["env"]["physics"].shape[0] == 2  # the tiny run's 2 envs
+    if damage == "drop":  # as from before environment states were saved
+        del state["collector"]
+    else:
+        state["collector"]["env"]["physics"] = state["collector"]["env"]["physics"][:1]
+    ckpt.save(path, {k: v for k, v in state.items() if k != "format"})
+    if error is None:
+        assert train(compose_config(f"resume={tmp_path}"))["iteration"] == 2
+    else:
+        with pytest.raises(ckpt.CheckpointError, match=error):
+            train(compose_config(f"resume={tmp_path}"))
