@@ -190,15 +190,15 @@ def test_a_resumed_run_uses_its_own_config(compose_config, tmp_path, monkeypatch
 
 
 def rewrite_interrupted_checkpoint(compose_config, run_dir, monkeypatch, edit) -> None:
-    """Interrupts a 2-iteration run after one iteration, then applies ``edit`` to the
-    stored config of its checkpoint and saves it back."""
+    """Interrupts a 2-iteration run after one iteration, then applies ``edit`` to its
+    checkpoint (the whole payload) and saves it back."""
     interrupt_at(monkeypatch, 1)
     with pytest.raises(TrainingInterrupted):
         train(compose_config("iterations=2"), run_dir)
     monkeypatch.undo()
     path = run_dir / "checkpoints" / "last.pt"
     state = ckpt.load(path)
-    edit(state["config"])
+    edit(state)
     ckpt.save(path, {k: v for k, v in state.items() if k != "format"})
 
 
@@ -206,7 +206,7 @@ def test_a_checkpoint_from_before_a_new_key_resumes_with_its_default(
         compose_config, tmp_path, monkeypatch):
     # As if written before `threads` existed.
     rewrite_interrupted_checkpoint(compose_config, tmp_path, monkeypatch,
-                                   lambda config: config.pop("threads"))
+                                   lambda state: state["config"].pop("threads"))
     assert train(compose_config(f"resume={tmp_path}"))["iteration"] == 2
 
 
@@ -215,7 +215,7 @@ def test_a_checkpoint_whose_config_no_longer_fits_is_a_clear_error(
     # A key this version does not know.
     rewrite_interrupted_checkpoint(
         compose_config, tmp_path, monkeypatch,
-        lambda config: config["agent"].__setitem__("gae_mode", "old"))
+        lambda state: state["config"]["agent"].__setitem__("gae_mode", "old"))
     with pytest.raises(CheckpointError, match="does not fit this version"):
         train(compose_config(f"resume={tmp_path}"))
 
@@ -256,21 +256,21 @@ def test_workers_collect_with_a_multi_process_collector(compose_config, tmp_path
     assert summary["iteration"] == 1
 
 
-@pytest.mark.parametrize("damage, error", [("drop", None), ("break", "environment state")])
-def test_a_checkpoint_without_a_usable_env_state(compose_config, tmp_path, monkeypatch,
-                                                 damage, error):
-    interrupt_at(monkeypatch, 1)
-    with pytest.raises(TrainingInterrupted):
-        train(compose_config("iterations=2"), tmp_path)
-    monkeypatch.undo()
-    path = tmp_path / "checkpoints" / "last.pt"
-    state = ckpt.load(path)
+def _drop_env_state(state):  # as in a checkpoint from before env states were saved
     assert state["collector"]["env"]["physics"].shape[0] == 2  # the tiny run's 2 envs
-    if damage == "drop":  # as from before environment states were saved
-        del state["collector"]
-    else:
-        state["collector"]["env"]["physics"] = state["collector"]["env"]["physics"][:1]
-    ckpt.save(path, {k: v for k, v in state.items() if k != "format"})
+    del state["collector"]
+
+
+def _cut_env_state(state):  # one slot's physics where the run has two
+    env = state["collector"]["env"]
+    env["physics"] = env["physics"][:1]
+
+
+@pytest.mark.parametrize("edit, error", [(_drop_env_state, None),
+                                         (_cut_env_state, "environment state")])
+def test_a_checkpoint_without_a_usable_env_state(compose_config, tmp_path, monkeypatch,
+                                                 edit, error):
+    rewrite_interrupted_checkpoint(compose_config, tmp_path, monkeypatch, edit)
     if error is None:
         assert train(compose_config(f"resume={tmp_path}"))["iteration"] == 2
     else:
