@@ -63,10 +63,10 @@ class BodyState:
         self.task = task
         self.num_envs = num_envs
 
-    def state_dict(self) -> dict[str, torch.Tensor]:
+    def state(self) -> dict[str, torch.Tensor]:
         return {name: torch.from_numpy(getattr(self, name).copy()) for name in self.STATE}
 
-    def load_state_dict(self, state: Mapping[str, torch.Tensor]) -> None:
+    def load_state(self, state: Mapping[str, torch.Tensor]) -> None:
         for name in self.STATE:
             value = np.asarray(state[name], dtype=np.float64)
             if value.shape != getattr(self, name).shape:
@@ -300,12 +300,14 @@ class BatchedHomeostatEnv(EnvBase):
                           batch_size=self.batch_size, device=self.device)
 
     # -------------------------------------------------------------------- state
-    def state_dict(self) -> dict[str, Any]:
+    def env_state(self) -> dict[str, Any]:
         """Every slot's dynamic state: MuJoCo's integration state, the food, the body,
         the counters and the random streams (tensors, numbers and lists only).
 
-        Loaded with :meth:`load_state_dict` into an env built with the same arguments,
+        Loaded with :meth:`load_env_state` into an env built with the same arguments,
         the following steps and resets are exactly those this env would have taken.
+        (Not ``state_dict``: the env is a ``torch.nn.Module``, whose ``state_dict``
+        torchrl's collectors call with their own arguments.)
         """
         size = mujoco.mj_stateSize(self._model, _STATE_SPEC)
         physics = np.empty((self.num_envs, size))
@@ -321,11 +323,11 @@ class BatchedHomeostatEnv(EnvBase):
                 "steps": torch.from_numpy(self._steps.copy()),
                 "last_eaten": torch.from_numpy(self._last_eaten.copy()),
                 "physics_error": torch.from_numpy(self._physics_error.copy()),
-                "body": self._body.state_dict(), "random": random,
+                "body": self._body.state(), "random": random,
                 "slot_seeds": list(self.slot_seeds)}
 
-    def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restores what :meth:`state_dict` saved.
+    def load_env_state(self, state: Mapping[str, Any]) -> None:
+        """Restores what :meth:`env_state` saved.
 
         Raises:
           ValueError: the state is of an env with another number of slots or model.
@@ -335,7 +337,7 @@ class BatchedHomeostatEnv(EnvBase):
         if physics.shape != (self.num_envs, size):
             raise ValueError(f"env state of shape {physics.shape} does not fit this env "
                              f"({self.num_envs} slots, physics state size {size})")
-        self._body.load_state_dict(state["body"])
+        self._body.load_state(state["body"])
         for i, d in enumerate(self._data):
             mujoco.mj_setState(self._model, d, physics[i], _STATE_SPEC)
             self._qpos[i] = d.qpos

@@ -135,15 +135,15 @@ class BatchCollector:
         self._root = self._base.observation_arrays()
         self._traj_ids = self._new_traj_ids(self.num_envs)
 
-    def state_dict(self) -> dict:
+    def env_state(self) -> dict:
         """The environments' state and the trajectory ids (for an exact resume)."""
-        return {"env": self._base.state_dict(), "traj_ids": self._traj_ids.clone(),
+        return {"env": self._base.env_state(), "traj_ids": self._traj_ids.clone(),
                 "next_traj": self._next_traj}
 
-    def load_state_dict(self, state: dict) -> None:
-        """Continues from :meth:`state_dict`: the next batch is the one the saved
+    def load_env_state(self, state: dict) -> None:
+        """Continues from :meth:`env_state`: the next batch is the one the saved
         collector would have collected next (for the same policy and torch state)."""
-        self._base.load_state_dict(state["env"])
+        self._base.load_env_state(state["env"])
         self._traj_ids = state["traj_ids"].clone()
         self._next_traj = int(state["next_traj"])
         self._root = self._base.observation_arrays()

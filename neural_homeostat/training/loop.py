@@ -49,6 +49,7 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 from neural_homeostat.agents import standardise_advantage, total_loss
 from neural_homeostat.training import checkpoint as ckpt
 from neural_homeostat.training import factories
+from neural_homeostat.training.collector import BatchCollector
 from neural_homeostat.training.config import (ENV_SCHEMAS, ConfigError,
                                               task_config, validate)
 from neural_homeostat.training.evaluate import EvalResult, evaluate, nan_metrics
@@ -267,9 +268,8 @@ def checkpoint_payload(progress: Progress, learner: factories.Learner, cfg: Dict
                "counters": dataclasses.asdict(progress.counters),
                "recent_lengths": list(progress.recent), "rng": ckpt.rng_state(),
                "seeds": seeds, "config": _container(cfg)}
-    if collector is not None and hasattr(collector, "state_dict") and not (
-            cfg.collector.reset_each_iteration):
-        payload["collector"] = collector.state_dict()
+    if isinstance(collector, BatchCollector) and not cfg.collector.reset_each_iteration:
+        payload["collector"] = collector.env_state()
     return payload
 
 
@@ -279,9 +279,9 @@ def restore_collector(collector, state: dict[str, Any] | None, cfg: DictConfig) 
     run starts fresh episodes, and says so."""
     if state is None or cfg.collector.reset_each_iteration:
         return
-    if "collector" in state and hasattr(collector, "load_state_dict"):
+    if "collector" in state and isinstance(collector, BatchCollector):
         try:
-            collector.load_state_dict(state["collector"])
+            collector.load_env_state(state["collector"])
         except (KeyError, ValueError) as err:
             raise ckpt.CheckpointError(f"the checkpoint's environment state does not "
                                        f"fit this run: {err}") from None

@@ -213,7 +213,7 @@ def test_a_loaded_state_continues_exactly_as_the_saved_env_would():
     other.set_seed(99)
     other.reset()
     run(saved, np.random.RandomState(0), 150)  # meals, respawns and deaths
-    other.load_state_dict(saved.state_dict())
+    other.load_env_state(saved.env_state())
     for key, value in saved.observation_arrays().items():
         np.testing.assert_array_equal(other.observation_arrays()[key], value)
     a = run(saved, np.random.RandomState(1), 200)
@@ -228,4 +228,4 @@ def test_a_state_of_another_env_is_refused():
     small = BatchedHomeostatEnv("trp", RewardConfig.named("shaped"), num_envs=2)
     large = BatchedHomeostatEnv("trp", RewardConfig.named("shaped"), num_envs=3)
     with pytest.raises(ValueError, match="does not fit this env"):
-        large.load_state_dict(small.state_dict())
+        large.load_env_state(small.env_state())

@@ -276,3 +276,13 @@ def test_a_checkpoint_without_a_usable_env_state(compose_config, tmp_path, monke
     else:
         with pytest.raises(ckpt.CheckpointError, match=error):
             train(compose_config(f"resume={tmp_path}"))
+
+
+def test_torchrls_collector_over_the_batched_env_checkpoints_and_resumes(
+        compose_config, tmp_path, monkeypatch):
+    interrupt_at(monkeypatch, 1)
+    with pytest.raises(TrainingInterrupted):
+        train(compose_config("iterations=2", "collector.backend=torchrl"), tmp_path)
+    monkeypatch.undo()
+    assert "collector" not in ckpt.load(tmp_path / "checkpoints" / "last.pt")
+    assert train(compose_config(f"resume={tmp_path}"))["iteration"] == 2
