@@ -77,8 +77,9 @@ def parse_args(schema: type[T], argv: Sequence[str]) -> T:
         if isinstance(value, str) and value:
             # ``out`` is a folder unless the command's default names a file (trace.npz)
             default = defaults.get(key)
-            folder = key == "out" and not (isinstance(default, str)
-                                           and Path(default).suffix)
+            # (or the schema says so with a class attribute ``OUT_IS_FILE = True``)
+            folder = key == "out" and not getattr(schema, "OUT_IS_FILE", False) \
+                and not (isinstance(default, str) and Path(default).suffix)
             check_writable(key, value, folder)
     return cfg
 

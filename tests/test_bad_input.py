@@ -45,6 +45,19 @@ CASES = [
     ("experiments.perturbation", [f"run={MISSING_RUN}", f"out={UNWRITABLE}"], "out="),
     ("experiments.sweep_report", [f"sweep={MISSING_RUN}"], MISSING_RUN),
     ("experiments.sweep_report", [f"sweep={MISSING_RUN}", f"out={UNWRITABLE}"], "out="),
+    ("experiments.random_policy", ["task=mars"], "mars"),
+    ("experiments.random_policy", ["task=trp,mars"], "mars"),
+    ("experiments.random_policy", ["episodes=abc"], "episodes"),
+    ("experiments.random_policy", ["episodes=0"], "episodes"),
+    ("experiments.random_policy", ["max_steps=-5"], "max_steps"),
+    ("experiments.random_policy", ["seed=1.5"], "seed"),
+    ("experiments.random_policy", ["climate=rainy"], "rainy"),
+    ("experiments.random_policy", ["reward=joy"], "joy"),
+    ("experiments.random_policy", ["episode=3"], "episode"),
+    ("experiments.random_policy", ["nonsense"], "nonsense"),
+    ("experiments.random_policy", [f"out={UNWRITABLE}/random.csv"], "out="),
+    ("experiments.random_policy", ["out=random.txt"], "out="),
+    ("experiments.figures", [f"results={MISSING_RUN}"], MISSING_RUN),
 ]
 
 

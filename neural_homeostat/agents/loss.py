@@ -22,6 +22,9 @@ from torchrl.objectives import ClipPPOLoss
 #: ``-L_clip``, ``c1 * L_vf``, ``-c2 * S`` and ``c3 * D``.
 LOSS_KEYS = ("loss_objective", "loss_critic", "loss_entropy", "loss_kl")
 
+#: The value errors TorchRL's loss offers (``agent.loss_critic_type``).
+CRITIC_LOSSES = ("l2", "l1", "smooth_l1")
+
 
 class ClipKLPPOLoss(ClipPPOLoss):
     """Clipped PPO plus the penalty ``c3 * mean((rho - 1) - log rho)``.
@@ -61,6 +64,10 @@ class ClipKLPPOLoss(ClipPPOLoss):
                  entropy_coeff: float = 0.001, kl_coeff: float = 0.001,
                  loss_critic_type: str = "l2", separate_losses: bool = False,
                  reduction: str | None = None) -> None:
+        # TorchRL checks the critic loss type only at the first update; check it here.
+        if str(loss_critic_type) not in CRITIC_LOSSES:
+            raise ValueError(f"unknown loss_critic_type {loss_critic_type!r}; choose one "
+                             f"of {', '.join(CRITIC_LOSSES)}")
         # Every keyword is spelled out: ClipPPOLoss swallows unknown ones silently.
         super().__init__(
             actor_network,
@@ -69,7 +76,7 @@ class ClipKLPPOLoss(ClipPPOLoss):
             entropy_bonus=True,
             entropy_coeff=float(entropy_coeff),
             critic_coeff=float(critic_coeff),
-            loss_critic_type=loss_critic_type,
+            loss_critic_type=str(loss_critic_type),
             normalize_advantage=False,  # SPEC 5: standardised once per whole batch instead
             separate_losses=separate_losses,
             reduction=reduction,

@@ -28,19 +28,20 @@ ALPHA_KEY = "alpha"
 BETA_KEY = "beta"
 VALUE_KEY = "state_value"
 
-_ACTIVATIONS: dict[str, type[nn.Module]] = {
+ACTIVATIONS: dict[str, type[nn.Module]] = {
     "tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "silu": nn.SiLU,
 }
+"""The activations a config may name (``agent.activation``)."""
 
 
 def _activation_class(activation: str | type[nn.Module]) -> type[nn.Module]:
     """An activation module class, from itself or from a name such as ``"tanh"``."""
     if isinstance(activation, str):
         try:
-            return _ACTIVATIONS[activation.lower()]
+            return ACTIVATIONS[activation.lower()]
         except KeyError:
             raise ValueError(f"unknown activation {activation!r}; "
-                             f"choose one of {sorted(_ACTIVATIONS)}") from None
+                             f"choose one of {sorted(ACTIVATIONS)}") from None
     return activation
 
 

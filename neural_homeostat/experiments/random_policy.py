@@ -34,12 +34,58 @@ import pandas as pd  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 import neural_homeostat  # noqa: E402
+from neural_homeostat import cli  # noqa: E402
+from neural_homeostat.homeostasis.rewards import PAPER_REWARDS  # noqa: E402
+from neural_homeostat.composer.tasks.config import CLIMATES  # noqa: E402
+from neural_homeostat.registry import task_names  # noqa: E402
 from neural_homeostat.experiments.results import RANDOM_POLICY_COLUMNS  # noqa: E402
 
-_DEFAULTS = {"task": "thermal", "climate": "random", "episodes": "10", "seed": "0",
-             "max_steps": "100000", "reward": "shaped", "out": ""}
-"""Arguments and their defaults; ``max_steps`` caps an episode, in control steps;
-``out`` is a CSV file for the episodes (empty: none)."""
+
+@dataclasses.dataclass
+class RandomPolicyArgs:
+    """Survival of a uniformly random policy (``key=value`` arguments)."""
+
+    task: str = "thermal"
+    """Task names, comma-separated (every combination with ``climate`` is run)."""
+    climate: str = "random"
+    """Climates of the thermal task, comma-separated: random, cloudy, sunny."""
+    episodes: int = 10
+    """Episodes per (task, climate)."""
+    seed: int = 0
+    """Seeds the environment and the actions."""
+    max_steps: int = 100000
+    """Cap on an episode, in control steps."""
+    reward: str = "shaped"
+    """The reward the environment reports (it does not change the policy)."""
+    out: str = ""
+    """A CSV file for every episode (empty: none)."""
+
+    OUT_IS_FILE = True  # ``out`` names a file, not a folder (see cli.parse_args)
+
+
+def parse_args(argv: Sequence[str]) -> RandomPolicyArgs:
+    """Parses and checks the arguments before any environment is built; bad input is
+    a :class:`~neural_homeostat.cli.UsageError` naming the key."""
+    args = cli.parse_args(RandomPolicyArgs, argv)
+    known = task_names()
+    for task in args.task.split(","):
+        if task not in known:
+            raise cli.UsageError(f"task={args.task}: unknown task {task!r}; choose "
+                                 f"from {', '.join(known)}")
+    for climate in args.climate.split(","):
+        if climate not in CLIMATES:
+            raise cli.UsageError(f"climate={args.climate}: unknown climate {climate!r}; "
+                                 f"choose from {', '.join(CLIMATES)}")
+    for key in ("episodes", "max_steps"):
+        if getattr(args, key) < 1:
+            raise cli.UsageError(f"{key} must be >= 1, got {getattr(args, key)}")
+    if args.reward not in PAPER_REWARDS:
+        raise cli.UsageError(f"reward={args.reward}: unknown reward; choose from "
+                             f"{', '.join(PAPER_REWARDS)}")
+    if args.out and Path(args.out).suffix != ".csv":
+        raise cli.UsageError(f"out={args.out}: the episodes are written as CSV; name a "
+                             ".csv file")
+    return args
 
 
 @dataclasses.dataclass
@@ -57,18 +103,6 @@ class Episode:
     """Wall-clock time spent in ``env.step``, in seconds."""
     weather: str = "-"
     """The episode's drawn weather (thermal), else ``-``."""
-
-
-def parse_args(argv: Sequence[str]) -> dict[str, str]:
-    """``key=value`` strings over :data:`_DEFAULTS`; an unknown key exits with a message."""
-    args = dict(_DEFAULTS)
-    for item in argv:
-        key, sep, value = item.partition("=")
-        if not sep or key not in _DEFAULTS:
-            raise SystemExit(f"bad argument {item!r}; use key=value with key in "
-                             f"{sorted(_DEFAULTS)}")
-        args[key] = value
-    return args
 
 
 def _cause(env, max_steps: int, steps: int) -> str:
@@ -134,10 +168,9 @@ def write_episodes(episodes: Sequence[Episode], path: str | Path, seed: int,
 def main(argv: Optional[Sequence[str]] = None) -> list[Episode]:
     """Runs every (task, climate) combination and prints the summaries."""
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    tasks = args["task"].split(",")
-    climates = args["climate"].split(",")
-    n_episodes, seed, max_steps = (int(args["episodes"]), int(args["seed"]),
-                                   int(args["max_steps"]))
+    tasks = args.task.split(",")
+    climates = args.climate.split(",")
+    n_episodes, seed, max_steps = args.episodes, args.seed, args.max_steps
     runs = []
     for task, climate in itertools.product(tasks, climates):
         if task != "thermal":
@@ -148,7 +181,7 @@ def main(argv: Optional[Sequence[str]] = None) -> list[Episode]:
     with tqdm(total=len(runs) * n_episodes, unit="episode") as bar:
         for task, climate in runs:
             overrides = {} if climate == "-" else {"climate": climate}
-            env = neural_homeostat.load(task, reward=args["reward"], seed=seed,
+            env = neural_homeostat.load(task, reward=args.reward, seed=seed,
                                         **overrides)
             rng = np.random.RandomState(seed)
             for i in range(n_episodes):
@@ -164,10 +197,10 @@ def main(argv: Optional[Sequence[str]] = None) -> list[Episode]:
     for task, climate in runs:
         print("  " + summarise([e for e in results
                                 if e.task == task and e.climate == climate]))
-    if args["out"]:
-        print(f"episodes: {write_episodes(results, args['out'], seed, max_steps)}")
+    if args.out:
+        print(f"episodes: {write_episodes(results, args.out, seed, max_steps)}")
     return results
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(cli.run_main(main))

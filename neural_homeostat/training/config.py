@@ -24,6 +24,8 @@ from typing import Any, List, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
+from neural_homeostat.agents.loss import CRITIC_LOSSES
+from neural_homeostat.agents.models import ACTIVATIONS
 from neural_homeostat.homeostasis.rewards import PAPER_REWARDS, REWARDS, RewardConfig
 from neural_homeostat.registry import TASKS, validate_config
 
@@ -42,6 +44,13 @@ class _Choice(str, enum.Enum):
 
 RewardName = _Choice("RewardName", {name: name for name in REWARDS})
 """The homeostatic reward terms (``neural_homeostat.homeostasis.rewards.REWARDS``)."""
+
+
+Activation = _Choice("Activation", {name: name for name in ACTIVATIONS})
+"""The activations of the networks (``neural_homeostat.agents.models.ACTIVATIONS``)."""
+
+CriticLoss = _Choice("CriticLoss", {name: name for name in CRITIC_LOSSES})
+"""The value errors (``neural_homeostat.agents.loss.CRITIC_LOSSES``)."""
 
 
 class EnvBackend(_Choice):
@@ -125,7 +134,7 @@ class PPOConfig:
 
     hidden: List[int] = dataclasses.field(default_factory=lambda: [256, 64])
     """Hidden widths of the policy MLP and of the (separate) value MLP."""
-    activation: str = "tanh"
+    activation: Activation = Activation.tanh
     """Activation after every hidden layer (tanh, relu, elu, silu)."""
     head_gain: float = 0.01
     """Orthogonal gain of the policy's alpha and beta heads."""
@@ -143,7 +152,7 @@ class PPOConfig:
     """c2, weight of the entropy bonus."""
     kl_coeff: float = 0.001
     """c3, weight of the KL penalty mean((rho - 1) - log rho)."""
-    loss_critic_type: str = "l2"
+    loss_critic_type: CriticLoss = CriticLoss.l2
     """Value error: l2 (squared, not halved), l1 or smooth_l1."""
     lr: float = 3.0e-4
     """Adam learning rate at the first iteration."""
@@ -319,8 +328,31 @@ def task_config(cfg: DictConfig) -> Any:
     return base(**{f.name: getattr(node, f.name) for f in dataclasses.fields(base)})
 
 
+def unknown_keys(cfg: DictConfig, prefix: str = "") -> list[str]:
+    """Keys of ``cfg`` that its schema does not declare, dotted: what ``+key=value``
+    adds to a structured config (Hydra accepts it, and nothing would read it)."""
+    found: list[str] = []
+    schema = OmegaConf.get_type(cfg)
+    declared = ({f.name for f in dataclasses.fields(schema)}
+                if dataclasses.is_dataclass(schema) else None)
+    for key in cfg.keys():
+        if declared is not None and key not in declared:
+            found.append(f"{prefix}{key}")
+            continue
+        node = cfg._get_node(key)
+        if isinstance(node, DictConfig) and not node._is_missing() \
+                and not node._is_none():
+            found.extend(unknown_keys(node, f"{prefix}{key}."))
+    return found
+
+
 def validate(cfg: DictConfig) -> None:
     """Checks what the schema's types cannot; a :class:`ConfigError` names the key."""
+    unknown = sorted(unknown_keys(cfg))
+    if unknown:
+        raise ConfigError(f"unknown config key{'s' if len(unknown) > 1 else ''} "
+                          f"{', '.join(unknown)} (added with +key=value?); "
+                          "`python train.py --cfg job` lists every key")
     c, a, e = cfg.collector, cfg.agent, cfg.eval
 
     def positive(key: str, value: int) -> None:
@@ -393,8 +425,8 @@ def validate(cfg: DictConfig) -> None:
         raise ConfigError(f"env: {err}") from None
 
 
-__all__ = ["CheckpointConfig", "CollectorConfig", "ConfigError", "Device", "ENV_SCHEMAS",
-           "CollectorBackend", "EnvBackend", "EvalConfig", "LoggerConfig", "PPOConfig", "RewardName",
-           "RewardSchema", "ThreadsConfig", "env_schema", "reward_schema",
-           "TrainConfig", "register_configs", "reward_config", "task_config",
-           "validate"]
+__all__ = ["Activation", "CheckpointConfig", "CollectorBackend", "CollectorConfig",
+           "ConfigError", "CriticLoss", "Device", "ENV_SCHEMAS", "EnvBackend",
+           "EvalConfig", "LoggerConfig", "PPOConfig", "RewardName", "RewardSchema",
+           "ThreadsConfig", "TrainConfig", "env_schema", "register_configs",
+           "reward_config", "reward_schema", "task_config", "unknown_keys", "validate"]

@@ -71,10 +71,10 @@ def make_models(agent: DictConfig, obs_dim: int, action_dim: int,
                 device: torch.device) -> tuple[ProbabilisticTensorDictSequential,
                                                TensorDictModule]:
     """The Beta actor and the separate critic (SPEC 5) on ``device``."""
-    hidden = tuple(int(w) for w in agent.hidden)
-    actor = make_actor(obs_dim, action_dim, hidden=hidden, activation=agent.activation,
+    hidden, activation = tuple(int(w) for w in agent.hidden), str(agent.activation)
+    actor = make_actor(obs_dim, action_dim, hidden=hidden, activation=activation,
                        head_gain=agent.head_gain)
-    critic = make_critic(obs_dim, hidden=hidden, activation=agent.activation)
+    critic = make_critic(obs_dim, hidden=hidden, activation=activation)
     return actor.to(device), critic.to(device)
 
 
@@ -83,7 +83,7 @@ def make_loss(agent: DictConfig, actor, critic) -> ClipKLPPOLoss:
     return ClipKLPPOLoss(actor, critic, clip_epsilon=agent.clip_epsilon,
                          critic_coeff=agent.critic_coeff, clip_value=agent.clip_value,
                          entropy_coeff=agent.entropy_coeff, kl_coeff=agent.kl_coeff,
-                         loss_critic_type=agent.loss_critic_type)
+                         loss_critic_type=str(agent.loss_critic_type))
 
 
 def make_gae(agent: DictConfig, critic) -> GAE:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from neural_homeostat.cli import UsageError
 from neural_homeostat.experiments import random_policy, results
 
 
@@ -18,7 +19,7 @@ def test_random_policy_runs_every_task_and_climate_combination_once(capsys):
 
 
 def test_random_policy_rejects_an_unknown_argument():
-    with pytest.raises(SystemExit, match="episode=3"):
+    with pytest.raises(UsageError, match="episode"):
         random_policy.main(["episode=3"])
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
+import torch
 import yaml
 from hydra.core.config_store import ConfigStore
 from hydra.errors import HydraException
@@ -113,6 +114,8 @@ def test_every_experiment_passes_validation(compose_config, experiment):
     ("device=gpu", "device"),
     ("env.backend=gym", "env.backend"),
     ("reward=hunger", "reward/hunger"),         # not a file of the reward group
+    ("agent.activation=sigmoid", "agent.activation"),  # not an activation we offer
+    ("agent.loss_critic_type=l3", "agent.loss_critic_type"),
 ])
 def test_a_bad_value_fails_at_compose_time_naming_it(compose_config, override, named):
     with pytest.raises(HydraException) as err:
@@ -131,6 +134,8 @@ def test_a_bad_value_fails_at_compose_time_naming_it(compose_config, override, n
     (["iterations=0"], "iterations"),
     (["agent.gamma=1.5"], "agent.gamma"),
     (["env.n_blue=-1"], "n_blue"),
+    (["+foo=1"], "foo"),                        # appended keys nothing would read
+    (["+agent.bar=2", "+env.baz=3"], "agent.bar, env.baz"),
 ])
 def test_a_value_the_run_cannot_use_fails_validation_naming_it(compose_config, overrides,
                                                                named):
@@ -169,3 +174,20 @@ def test_the_composed_config_survives_cloudpickle_as_slurm_jobs_receive_it(tmp_p
                           text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-1500:]
     assert done.stdout.strip() == "thermal"
+
+
+def test_every_declared_activation_and_critic_loss_builds_its_agent(compose_config):
+    from neural_homeostat.training.factories import make_loss, make_models
+    for activation, critic_loss in [("relu", "l1"), ("silu", "smooth_l1"),
+                                    ("elu", "l2")]:
+        agent = compose_config(f"agent.activation={activation}",
+                               f"agent.loss_critic_type={critic_loss}").agent
+        actor, critic = make_models(agent, 10, 8, torch.device("cpu"))
+        assert any(type(m).__name__.lower() == activation for m in actor.modules())
+        assert make_loss(agent, actor, critic).loss_critic_type == critic_loss
+
+
+def test_the_loss_refuses_an_unknown_critic_loss_when_built_not_at_its_first_update():
+    from neural_homeostat.agents import ClipKLPPOLoss, make_actor, make_critic
+    with pytest.raises(ValueError, match="l3"):
+        ClipKLPPOLoss(make_actor(10, 8), make_critic(10), loss_critic_type="l3")
