@@ -15,17 +15,23 @@ from neural_homeostat.envs import specs
 class ComposerHomeostatEnv(EnvBase):
     """One composer environment stepped through composer's own ``step``.
 
-    Actions are in [-1, 1]; the episode ends on death (or the composer time limit).
+    Actions are in [-1, 1] (the task clips values outside it and refuses a wrong
+    shape); the episode ends on death (or the composer time limit).
     ``death_is_terminal`` picks the learner's view of death: terminal, or a reset
     that the value target bootstraps through (reported as ``truncated``).
+    ``nonfinite_actions`` sets the task's answer to an action holding NaN or an
+    infinity: ``"raise"`` (ValueError) or ``"physics_error"`` (the step ends the episode
+    with ``physics_error`` set and reward 0).
     """
 
     def __init__(self, env: composer.Environment, death_is_terminal: bool = False,
                  max_episode_steps: int | None = None,
-                 device: torch.device | str = "cpu") -> None:
+                 device: torch.device | str = "cpu",
+                 nonfinite_actions: str = "raise") -> None:
         super().__init__(device=device, batch_size=torch.Size([]))
         self._env = env
         self._task = env.task
+        self._task.nonfinite_actions = nonfinite_actions
         self.death_is_terminal = bool(death_is_terminal)
         self.max_episode_steps = max_episode_steps
         layout = self._task.observation_layout

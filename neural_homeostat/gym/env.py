@@ -82,8 +82,8 @@ class HomeostatEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     the paper's learner treats a death under ``shaped``, ``homeo`` and ``biased`` as a
     reset it bootstraps through, which a learner reproduces by treating
     ``terminated`` as a truncation for those rewards (``self.reward_config``).
-    Actions reach the task unclipped, as in the composer env: the motors clip them,
-    and the control cost sees them as given.
+    Actions reach the task as in the composer env: it clips them to [-1, 1] before
+    the motors and the control cost read them, and refuses NaN and infinities.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 20}
@@ -170,7 +170,7 @@ class HomeostatEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
         Raises:
           gymnasium.error.ResetNeeded: the episode has ended (or never began).
-          ValueError: an action of the wrong shape.
+          ValueError: an action of the wrong shape, or holding NaN or infinite values.
         """
         if self._ended:
             raise gymnasium.error.ResetNeeded(

@@ -164,7 +164,7 @@ class HomeostatVectorEnv(VectorEnv):
 
         Raises:
           gymnasium.error.ResetNeeded: before the first ``reset``.
-          ValueError: actions of the wrong shape.
+          ValueError: actions of the wrong shape, or holding NaN or infinite values.
         """
         if not self._started:
             raise gymnasium.error.ResetNeeded("call reset() before step()")

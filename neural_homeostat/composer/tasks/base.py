@@ -11,6 +11,7 @@ meals, the body, respawn, viability, reward and termination are written once.
 from __future__ import annotations
 
 import collections
+import logging
 
 import mujoco
 import numpy as np
@@ -20,6 +21,8 @@ from dm_control.composer.observation import observable
 from neural_homeostat.composer.props.food import FoodBall
 from neural_homeostat.composer.walkers.low_gear_ant import LowGearAnt
 from neural_homeostat.homeostasis import foraging
+from neural_homeostat.homeostasis.actions import (check_nonfinite_mode,
+                                                 describe_nonfinite, prepare_action)
 from neural_homeostat.homeostasis.bodies import Body
 from neural_homeostat.homeostasis.observation import ObservationLayout
 from neural_homeostat.homeostasis.rewards import RewardConfig
@@ -34,7 +37,10 @@ PHYSICS_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC,
 TERMINATION_VIABILITY = "viability"
 """Termination cause: an interoceptive variable left the viable range."""
 TERMINATION_PHYSICS = "physics"
-"""Termination cause: the physics diverged (non-finite state or a MuJoCo warning)."""
+"""Termination cause: the physics diverged (non-finite state or a MuJoCo warning), or
+the action was not finite (in the ``"physics_error"`` mode of ``nonfinite_actions``)."""
+
+log = logging.getLogger(__name__)
 
 
 class HomeostaticForagingTask(composer.Task):
@@ -44,6 +50,11 @@ class HomeostaticForagingTask(composer.Task):
     Observations (enabled by default): ``walker/proprioception`` (27),
     ``exteroception`` (n_kinds * n_bins), ``interoception`` (k), and
     ``observation``, their concatenation in that order (69 for TRP, 49 thermal).
+
+    Actions (:meth:`before_step`) must have the shape of :meth:`action_spec`; values
+    outside [-1, 1] are clipped to it before anything reads them. An action holding NaN
+    or an infinity raises ValueError, or, with ``nonfinite_actions = "physics_error"``,
+    the step is a physics error (motors at zero, reward 0, the episode ends).
     """
 
     def __init__(self, config, reward: RewardConfig, arena: composer.Arena, body: Body,
@@ -103,6 +114,9 @@ class HomeostaticForagingTask(composer.Task):
         self.last_eaten = np.zeros(self._n_kinds, dtype=np.int64)
         self.eaten_total = np.zeros(self._n_kinds, dtype=np.int64)
         self._last_action = np.zeros(self.action_size)
+        self._action_error = False
+        self._nonfinite_actions = "raise"
+        self._warned_nonfinite = False
 
     # ------------------------------------------------------------------ structure
     @property
@@ -156,6 +170,17 @@ class HomeostaticForagingTask(composer.Task):
     def action_size(self) -> int:
         """Length of the action vector (motors, then any task-specific actions)."""
         return self.n_motors
+
+    @property
+    def nonfinite_actions(self) -> str:
+        """What a step does with an action holding NaN or an infinity: ``"raise"``
+        (ValueError, the default) or ``"physics_error"`` (the step ends the episode as a
+        diverged physics step does; see :mod:`neural_homeostat.homeostasis.actions`)."""
+        return self._nonfinite_actions
+
+    @nonfinite_actions.setter
+    def nonfinite_actions(self, mode: str) -> None:
+        self._nonfinite_actions = check_nonfinite_mode(mode)
 
     # --------------------------------------------------------------- body state
     @property
@@ -233,6 +258,7 @@ class HomeostaticForagingTask(composer.Task):
         self.last_eaten[:] = 0
         self.eaten_total[:] = 0
         self._last_action = np.zeros(self.action_size)
+        self._action_error = False
 
     def set_food_positions(self, physics, food_xy: np.ndarray) -> None:
         """Moves the balls to ``food_xy`` (``(n_food, 2)``, metres), on or off lattice."""
@@ -247,12 +273,20 @@ class HomeostaticForagingTask(composer.Task):
 
     def before_step(self, physics, action, random_state) -> None:
         del random_state
-        action = np.asarray(action, dtype=np.float64)
-        self._last_action = action.copy()
+        action_in = np.asarray(action, dtype=np.float64)
+        action, bad = prepare_action(action_in, (self.action_size,),
+                                     self._nonfinite_actions)
+        self._action_error = bool(bad)
+        if self._action_error and not self._warned_nonfinite:
+            self._warned_nonfinite = True
+            log.warning("an action held NaN or infinite values (%s): the step ends "
+                        "the episode as a physics error (logged once per task)",
+                        describe_nonfinite(action_in))
+        self._last_action = action
         self._walker.apply_action(physics, action[:self.n_motors], None)
 
     def after_step(self, physics, random_state) -> None:
-        diverged = self._physics_diverged(physics)
+        diverged = self._action_error or self._physics_diverged(physics)
         root = physics.bind(self._walker.root_body)
         out = PhysicsOut(walker_xy=np.array(root.xpos[None, :2]),
                          quat=np.array(root.xquat[None]), diverged=np.array([diverged]))
