@@ -14,6 +14,7 @@ where they are, and the walker owns every degree of freedom of the model, so
 
 from __future__ import annotations
 
+import logging
 import os
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Mapping
@@ -27,6 +28,8 @@ from torchrl.envs import EnvBase
 
 from neural_homeostat.composer.tasks.base import PHYSICS_WARNINGS
 from neural_homeostat.envs import specs
+from neural_homeostat.homeostasis.actions import (check_nonfinite_mode,
+                                                  describe_nonfinite, prepare_action)
 from neural_homeostat.homeostasis.bodies import Body
 from neural_homeostat.homeostasis.rewards import RewardConfig
 from neural_homeostat.homeostasis.transition import (PhysicsOut, exteroception,
@@ -37,6 +40,8 @@ _BADQACC, _BADQVEL, _BADQPOS = PHYSICS_WARNINGS
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 """The part of ``MjData`` that determines the next steps (state, controls, forces,
 warm start)."""
+
+log = logging.getLogger(__name__)
 
 
 def available_cores() -> int:
@@ -111,19 +116,30 @@ class BatchedHomeostatEnv(EnvBase):
     seeded with ``slot_seeds[i]`` and given the same actions sees the same episode.
     ``config``, the task's config dataclass, is used as it is (``task_overrides`` on
     top); None takes the task's defaults.
+
+    Actions must have shape ``(num_envs, action_dim)``; values outside [-1, 1] are
+    clipped to it before anything reads them (see
+    :mod:`neural_homeostat.homeostasis.actions`). ``nonfinite_actions`` picks what an
+    action holding NaN or an infinity does: ``"raise"`` (ValueError naming the
+    environments) or ``"physics_error"``: each such slot steps as a slot whose physics
+    diverged (motors at zero, reward 0, the episode ends, ``physics_error`` set), and a
+    warning is logged the first time.
     """
 
     def __init__(self, task: str, reward: RewardConfig, num_envs: int = 1,
                  seed: int = 0, max_episode_steps: int | None = None,
                  task_overrides: Mapping[str, Any] | None = None,
                  device: torch.device | str = "cpu", physics_threads: int = 1,
-                 config: Any = None) -> None:
+                 config: Any = None, nonfinite_actions: str = "raise") -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         if physics_threads < 1:
             raise ValueError(f"physics_threads must be >= 1, got {physics_threads}")
+        check_nonfinite_mode(nonfinite_actions)
         batch = torch.Size([num_envs])
         super().__init__(device=device, batch_size=batch)
+        self.nonfinite_actions = nonfinite_actions
+        self._warned_nonfinite = False
         overrides = dict(task_overrides or {})
         overrides.pop("seed", None)
         if config is not None:
@@ -392,16 +408,27 @@ class BatchedHomeostatEnv(EnvBase):
         path; :meth:`_step` wraps it).
 
         Args:
-          action: ``(num_envs, action_dim)`` in the env's [-1, 1] space.
+          action: ``(num_envs, action_dim)`` in the env's [-1, 1] space (clipped to
+            it; NaN or infinite values per ``nonfinite_actions``).
 
         Returns:
           The keys of :meth:`observation_arrays` after the step, plus ``reward``
           (float32) and ``done``, ``terminated``, ``truncated``, each ``(num_envs, 1)``.
           Slots that are done are not reset: call :meth:`reset_slots`.
+
+        Raises:
+          ValueError: the action's shape is not ``(num_envs, action_dim)``, or (with
+            ``nonfinite_actions="raise"``) it holds NaN or infinite values.
         """
-        action = np.asarray(action, dtype=np.float64).reshape(self.num_envs,
-                                                               self.action_dim)
-        diverged = self._step_physics(action)
+        given = np.asarray(action, dtype=np.float64)
+        action, bad = prepare_action(given, (self.num_envs, self.action_dim),
+                                     self.nonfinite_actions)
+        if bad.any() and not self._warned_nonfinite:
+            self._warned_nonfinite = True
+            log.warning("actions held NaN or infinite values (%s): those steps end "
+                        "their episodes as physics errors (logged once per env)",
+                        describe_nonfinite(given))
+        diverged = self._step_physics(action) | bad
         physics = PhysicsOut(walker_xy=self._qpos[:, :2], quat=self._qpos[:, 3:7],
                              diverged=diverged)
         step = homeostatic_step(self._world, self._body.definition, self._body.arrays,

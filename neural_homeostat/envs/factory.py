@@ -61,7 +61,7 @@ def make_env(task: str, reward: RewardConfig, num_envs: int = 1, seed: int = 0,
              max_episode_steps: int | None = None, *, config: Any = None,
              task_overrides: Mapping[str, Any] | None = None, backend: str = "batched",
              device: str = "cpu", physics_threads: int = 1,
-             unit_actions: bool = True) -> EnvBase:
+             unit_actions: bool = True, nonfinite_actions: str = "raise") -> EnvBase:
     """An environment of ``num_envs`` copies of task ``task``, batch ``[num_envs]``.
 
     Args:
@@ -79,7 +79,11 @@ def make_env(task: str, reward: RewardConfig, num_envs: int = 1, seed: int = 0,
       device: where the environment's tensors live (warp: where it simulates).
       physics_threads: threads stepping the batched env's physics (batched only).
       unit_actions: put :class:`UnitBoxActions` in front (the policy's [0, 1]); False
-        gives the bare environment, acting in [-1, 1].
+        gives the bare environment, acting in [-1, 1]. Either way the environment
+        clips its own [-1, 1] actions, which clips the policy's to [0, 1].
+      nonfinite_actions: what an action holding NaN or an infinity does: "raise"
+        (ValueError) or "physics_error" (that environment's step is a physics error:
+        reward 0, the episode ends; see :mod:`neural_homeostat.homeostasis.actions`).
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown env backend {backend!r}; choose one of "
@@ -95,7 +99,8 @@ def make_env(task: str, reward: RewardConfig, num_envs: int = 1, seed: int = 0,
         # maps the policy's unit-box actions itself (unit_actions).
         return WarpHomeostatEnv(task, reward, num_envs=num_envs, seed=seed,
                                 max_episode_steps=max_episode_steps, device=device,
-                                config=config, unit_actions=unit_actions)
+                                config=config, unit_actions=unit_actions,
+                                nonfinite_actions=nonfinite_actions)
     if backend == "composer":
         from neural_homeostat.envs.composer_env import ComposerHomeostatEnv
         if config is not None:
@@ -105,7 +110,8 @@ def make_env(task: str, reward: RewardConfig, num_envs: int = 1, seed: int = 0,
             return ComposerHomeostatEnv(
                 load(task, reward=reward, seed=seed + i, **overrides),
                 death_is_terminal=reward.death_is_terminal,
-                max_episode_steps=max_episode_steps, device=device)
+                max_episode_steps=max_episode_steps, device=device,
+                nonfinite_actions=nonfinite_actions)
         env = one(0) if num_envs == 1 else SerialEnv(
             num_envs, [lambda i=i: one(i) for i in range(num_envs)])
     else:
@@ -113,7 +119,8 @@ def make_env(task: str, reward: RewardConfig, num_envs: int = 1, seed: int = 0,
         env = BatchedHomeostatEnv(task, reward, num_envs=num_envs, seed=seed,
                                   max_episode_steps=max_episode_steps,
                                   task_overrides=overrides, device=device,
-                                  physics_threads=physics_threads, config=config)
+                                  physics_threads=physics_threads, config=config,
+                                  nonfinite_actions=nonfinite_actions)
     return TransformedEnv(env, UnitBoxActions()) if unit_actions else env
 
 

@@ -25,12 +25,16 @@ from __future__ import annotations
 
 from typing import Any, Mapping, Optional
 
+import logging
+
 import numpy as np
 import torch
 
 from neural_homeostat.envs import specs
 from neural_homeostat.envs.warp_physics import WarpPhysics
 from neural_homeostat.homeostasis import placement
+from neural_homeostat.homeostasis.actions import (check_nonfinite_mode,
+                                                  describe_nonfinite, prepare_action)
 from neural_homeostat.homeostasis.rewards import RewardConfig
 from neural_homeostat.homeostasis.transition import (PhysicsOut, exteroception,
                                                      homeostatic_step)
@@ -38,6 +42,8 @@ from neural_homeostat.registry import load
 
 FLOAT = torch.float64
 """The homeostat's dtype on the device (the physics runs in MuJoCo Warp's float32)."""
+
+log = logging.getLogger(__name__)
 
 
 def quat_yaw(quat: torch.Tensor) -> torch.Tensor:
@@ -61,6 +67,9 @@ class WarpHomeostatEnv:
       unit_actions: the policy acts in [0, 1]; the collector maps its actions with
         :func:`~neural_homeostat.envs.factory.to_env_action` before :meth:`step_arrays`.
       nconmax, njmax: MuJoCo Warp's contact and constraint capacity per world.
+      nonfinite_actions: an action holding NaN or an infinity raises ValueError
+        ("raise") or makes that world's step a physics error ("physics_error"), as in
+        the batched env (:mod:`neural_homeostat.homeostasis.actions`).
     """
 
     on_device = True
@@ -70,12 +79,14 @@ class WarpHomeostatEnv:
                  max_episode_steps: Optional[int] = None,
                  device: torch.device | str = "cuda", config: Any = None,
                  unit_actions: bool = False, nconmax: Optional[int] = 32,
-                 njmax: Optional[int] = 160) -> None:
+                 njmax: Optional[int] = 160, nonfinite_actions: str = "raise") -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         if max_episode_steps is not None and max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be >= 1 or None, got "
                              f"{max_episode_steps}")
+        self.nonfinite_actions = check_nonfinite_mode(nonfinite_actions)
+        self._warned_nonfinite = False
         overrides = {} if config is None else {"config": config}
         composer_env = load(task, reward=reward, seed=seed, **overrides)
         composer_env.reset()  # compiles the model, draws the terrain
@@ -195,21 +206,25 @@ class WarpHomeostatEnv:
         """One control step of every environment.
 
         Args:
-          action: ``(num_envs, action_dim)`` in [-1, 1] (clipped to it), on the device.
+          action: ``(num_envs, action_dim)`` in [-1, 1] (clipped to it; NaN or
+            infinite values per ``nonfinite_actions``), on the device.
 
         Returns:
           The keys of :meth:`observation_arrays` after the step, plus ``reward``
           (float32) and ``done``, ``terminated``, ``truncated``, each ``(num_envs, 1)``.
           Environments that are done are not reset: call :meth:`reset_slots`.
         """
-        action = torch.as_tensor(action, device=self.device).reshape(
-            self.num_envs, self.action_dim)
-        if not bool(torch.isfinite(action).all()):
-            raise ValueError("the action holds NaN or infinite values")
-        action = action.to(FLOAT).clamp(-1.0, 1.0)
+        given = torch.as_tensor(action, device=self.device, dtype=FLOAT)
+        action, bad = prepare_action(given, (self.num_envs, self.action_dim),
+                                     self.nonfinite_actions)
+        if not self._warned_nonfinite and bool(bad.any()):
+            self._warned_nonfinite = True
+            log.warning("actions held NaN or infinite values (%s): those steps end "
+                        "their episodes as physics errors (logged once per env)",
+                        describe_nonfinite(given))
         self.physics.ctrl.copy_(action[:, :self._n_motors])
         self.physics.step()
-        diverged = self.physics.diverged()
+        diverged = self.physics.diverged() | bad
         q64 = torch.nan_to_num(self.physics.qpos.to(FLOAT))
         out = PhysicsOut(walker_xy=q64[:, :2], quat=q64[:, 3:7], diverged=diverged)
         points, gen = self._points, self._generator
