@@ -53,7 +53,10 @@ def physics_threads(collector: DictConfig) -> int:
 def env_maker(cfg: DictConfig, evaluation: bool = False) -> EnvFn:
     """The env factory of a run: task, reward, backend and physics threads fixed by
     ``cfg``. With ``env.backend=warp`` the training envs simulate on the run's device;
-    the test runs (``evaluation``: a few long episodes) use the batched CPU env."""
+    the test runs (``evaluation``: a few long episodes) use the batched CPU env.
+    An action holding NaN or an infinity (a policy that diverged) ends that episode as
+    a physics error, counted in ``train/physics_errors`` (``eval/`` for the test runs),
+    instead of crashing the run or writing NaN rewards into the batch."""
     task = task_config(cfg.env)
     backend = str(cfg.env.backend)
     device = "cpu"
@@ -64,7 +67,8 @@ def env_maker(cfg: DictConfig, evaluation: bool = False) -> EnvFn:
             device = str(pick_device(cfg.device))
     return functools.partial(make_env, task.name, reward_config(cfg.reward),
                              config=task, backend=backend, device=device,
-                             physics_threads=physics_threads(cfg.collector))
+                             physics_threads=physics_threads(cfg.collector),
+                             nonfinite_actions="physics_error")
 
 
 def make_models(agent: DictConfig, obs_dim: int, action_dim: int,

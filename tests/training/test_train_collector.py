@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+from tensordict import TensorDict
 from torchrl.collectors import Collector
 from torchrl.envs.utils import ExplorationType
 
@@ -11,6 +12,7 @@ from neural_homeostat.homeostasis.rewards import RewardConfig
 from neural_homeostat.training import factories
 from neural_homeostat.training.collector import BatchCollector
 from neural_homeostat.training.config import ConfigError, validate
+from neural_homeostat.training.metrics import batch_episodes
 
 # Balls 2 m away, eaten within 1.95 m, fast hunger: meals, respawns and deaths early.
 BUSY_TRP = dict(lattice_extent=2.0, n_blue=3, n_red=2, eat_radius=1.95,
@@ -121,3 +123,43 @@ def test_training_builds_the_fast_collector_by_default(compose_config):
 def test_the_fast_backend_with_workers_is_a_config_error(compose_config):
     with pytest.raises(ConfigError, match="collector.backend=torchrl"):
         validate(compose_config("collector.workers=2"))
+
+
+@pytest.mark.parametrize("overrides", [(), ("env.backend=composer",
+                                            "collector.backend=torchrl")])
+def test_the_training_env_counts_a_nonfinite_action_as_a_physics_error(
+        compose_config, overrides):
+    cfg = compose_config(*overrides)
+    env = factories.env_maker(cfg)(2, 0, None)
+    env.reset()
+    action = torch.full((2, env.action_spec.shape[-1]), 0.5)
+    action[1, 0] = float("nan")
+    batch = env.step(TensorDict({"action": action}, batch_size=[2]))
+    env.close()
+    nxt = batch["next"]
+    assert nxt["physics_error"][:, 0].tolist() == [False, True]
+    assert torch.isfinite(nxt["reward"]).all() and nxt["reward"][1, 0] == 0.0
+    episodes = batch_episodes(batch, cap=None, bound=1.0)
+    assert episodes.physics_errors == 1 and episodes.deaths == 0
+
+
+def test_a_policy_gone_nan_shows_as_physics_errors_not_as_nan_in_the_batch(
+        compose_config):
+    cfg = compose_config()
+    env_fn = factories.env_maker(cfg)
+    obs_dim, act_dim = factories.env_sizes(env_fn)
+    actor, _ = factories.make_models(cfg.agent, obs_dim, act_dim, torch.device("cpu"))
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.fill_(float("nan"))
+    # The mean of a NaN Beta is NaN (torch samples a NaN Beta as 0.5).
+    collector = BatchCollector(env_fn(2, 0, None), actor, 10,
+                               exploration_type=ExplorationType.DETERMINISTIC)
+    batch = collector.next()
+    collector.shutdown()
+    assert batch["action"].isnan().all()
+    nxt = batch["next"]
+    for key in ("observation", "interoception", "reward"):
+        assert torch.isfinite(nxt[key]).all(), key
+    episodes = batch_episodes(batch, cap=None, bound=1.0)
+    assert episodes.physics_errors == 10 and episodes.deaths == 0
