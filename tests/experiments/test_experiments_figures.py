@@ -324,3 +324,14 @@ def test_the_committed_results_redraw(tmp_path, assert_png):
         assert (tmp_path / results.TABLE_MD).read_text() == committed.read_text(), (
             "results/table.md is not what the committed runs give; rerun "
             "`python -m neural_homeostat.experiments.figures results=results`")
+
+
+def test_readme_shows_the_committed_table_row_for_row():
+    committed = REPO_RESULTS / results.TABLE_MD
+    if not committed.is_file():
+        pytest.skip("no committed results table")
+    rows = [line for line in committed.read_text().splitlines() if line.startswith("|")]
+    readme = (REPO_RESULTS.parent / "README.md").read_text().splitlines()
+    start = readme.index(rows[0])  # ValueError: README's Results table has another header
+    assert readme[start:start + len(rows)] == rows, (
+        "README's Results table differs from results/table.md; paste the new table")
