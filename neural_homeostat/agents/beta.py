@@ -53,6 +53,37 @@ def digamma(x: torch.Tensor) -> torch.Tensor:
     return out
 
 
+def _log_beta_function(alpha: torch.Tensor, beta: torch.Tensor) -> torch.Tensor:
+    """``log B(alpha, beta) = lgamma(alpha) + lgamma(beta) - lgamma(alpha + beta)``."""
+    return torch.lgamma(alpha) + torch.lgamma(beta) - torch.lgamma(alpha + beta)
+
+
+def _log_density(alpha: torch.Tensor, beta: torch.Tensor, x: torch.Tensor,
+                 log_beta: torch.Tensor) -> torch.Tensor:
+    """The Beta log-density at ``x`` (already clamped), summed over the last axis."""
+    return ((alpha - 1.0) * torch.log(x) + (beta - 1.0) * torch.log(1.0 - x)
+            - log_beta).sum(-1)
+
+
+@torch.no_grad()
+def sample_with_log_prob(alpha: torch.Tensor, beta: torch.Tensor,
+                         eps: float = LOG_PROB_EPS) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(s, IndependentBeta(alpha, beta, eps).log_prob(s))`` for a sample ``s`` of that
+    distribution, without building it: the collector's path, once per step.
+
+    Bit for bit what ``IndependentBeta(alpha, beta, eps)`` gives for ``sample()`` and
+    then ``log_prob``: the same draw from torch's random state (torch's Beta samples
+    the Dirichlet of ``stack([alpha, beta], -1)`` and keeps the first coordinate) and
+    the same float operations. No gradient. ``alpha`` and ``beta`` have the same shape
+    ``(..., d)``; ``s`` has it too and the log-prob is ``(...)``.
+    """
+    # torch._sample_dirichlet is the op Dirichlet.rsample calls; its name is private,
+    # so a test holds this to IndependentBeta.sample under the same seed.
+    sample = torch._sample_dirichlet(torch.stack([alpha, beta], -1)).select(-1, 0)
+    x = sample.clamp(eps, 1.0 - eps)
+    return sample, _log_density(alpha, beta, x, _log_beta_function(alpha, beta))
+
+
 class _LogBeta(torch.autograd.Function):
     """``log B(alpha, beta)`` from its precomputed value; the digammas of its gradient
     come from ``dist`` only when a backward pass asks for them (never while collecting,
@@ -142,8 +173,7 @@ class IndependentBeta(D.Independent):
     def _log_beta(self) -> torch.Tensor:
         """``log B(alpha, beta)``, no gradient (its gradient is :class:`_LogBeta`'s)."""
         with torch.no_grad():
-            return (torch.lgamma(self.alpha) + torch.lgamma(self.beta)
-                    - torch.lgamma(self.alpha + self.beta))
+            return _log_beta_function(self.alpha, self.beta)
 
     @functools.cached_property
     def _digammas(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -159,9 +189,8 @@ class IndependentBeta(D.Independent):
         if self._validate_args:
             self._validate_sample(x)
         alpha, beta = self.alpha, self.beta
-        log_beta = _LogBeta.apply(alpha, beta, self._log_beta, self)
-        return ((alpha - 1.0) * torch.log(x) + (beta - 1.0) * torch.log(1.0 - x)
-                - log_beta).sum(-1)
+        return _log_density(alpha, beta, x, _LogBeta.apply(alpha, beta, self._log_beta,
+                                                             self))
 
     def entropy(self) -> torch.Tensor:
         """Differential entropy, summed over the action axis."""

@@ -90,9 +90,24 @@ class BetaPolicyNet(nn.Module):
         self.beta_head = _orthogonal_linear(features, action_dim, head_gain)
 
     def forward(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        z = self.trunk(observation)
-        alpha = nn.functional.softplus(self.alpha_head(z)) + 1.0
-        beta = nn.functional.softplus(self.beta_head(z)) + 1.0
+        return self._concentrations(self.trunk(observation), self.alpha_head,
+                                    self.beta_head)
+
+    def direct(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`forward` without ``nn.Module``'s call machinery: each layer's own
+        ``forward`` is called directly (no hooks run). The same operations, so the same
+        values; for the collector, which calls the network once per step on a small
+        batch, where that machinery costs more than the arithmetic."""
+        z = observation
+        for layer in self.trunk:
+            z = layer.forward(z)
+        return self._concentrations(z, self.alpha_head.forward, self.beta_head.forward)
+
+    @staticmethod
+    def _concentrations(z: torch.Tensor, alpha_head, beta_head
+                        ) -> tuple[torch.Tensor, torch.Tensor]:
+        alpha = nn.functional.softplus(alpha_head(z)) + 1.0
+        beta = nn.functional.softplus(beta_head(z)) + 1.0
         return alpha, beta
 
 

@@ -8,7 +8,8 @@ import pytest
 import torch
 from torch import distributions as D
 
-from neural_homeostat.agents.beta import LOG_PROB_EPS, IndependentBeta, digamma
+from neural_homeostat.agents.beta import (LOG_PROB_EPS, IndependentBeta, digamma,
+                                         sample_with_log_prob)
 
 D_ACT = 8
 
@@ -152,3 +153,19 @@ def test_log_prob_gradient_matches_torch_in_float64():
                                               (torch.log(x), torch.log1p(-x))):
             scale = 1 + torch.digamma(c).abs() + psi_total + log_x.abs()
             assert ((grad - exact_grad).abs() / scale).max() < 1e-6
+
+
+@pytest.mark.parametrize("shape", [(10, 8), (10, 9), (3, 1), (257, 8)])
+def test_sample_with_log_prob_repeats_the_distributions_sample_and_log_prob_bit_for_bit(
+        shape):
+    g = torch.Generator().manual_seed(2)
+    alpha = 1.0 + 20.0 * torch.rand(shape, generator=g) ** 3
+    beta = 1.0 + 20.0 * torch.rand(shape, generator=g) ** 3
+    torch.manual_seed(3)
+    dist = IndependentBeta(alpha, beta, eps=1e-4)
+    sample = dist.sample()
+    log_prob = dist.log_prob(sample)
+    torch.manual_seed(3)
+    fused_sample, fused_log_prob = sample_with_log_prob(alpha, beta, eps=1e-4)
+    assert torch.equal(fused_sample, sample)
+    assert torch.equal(fused_log_prob, log_prob)

@@ -142,3 +142,13 @@ def test_widths_activation_and_gains_are_arguments():
 def test_an_unknown_activation_name_is_rejected():
     with pytest.raises(ValueError, match="unknown activation"):
         make_actor(10, 3, activation="swishy")
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu", "elu", "silu"])
+@pytest.mark.parametrize("hidden", [(256, 64), (32,), ()])
+def test_the_direct_forward_gives_the_module_calls_values_bit_for_bit(activation, hidden):
+    torch.manual_seed(0)
+    net = BetaPolicyNet(69, 8, hidden=hidden, activation=activation, head_gain=1.0)
+    obs = observations(69, n=10)["observation"]
+    for direct, called in zip(net.direct(obs), net(obs)):
+        assert torch.equal(direct, called)
