@@ -12,8 +12,17 @@ collects about 1.1 x as fast as torchrl's Collector over the same env.
 
 The physics of a step runs in the env's physics threads (MuJoCo releases the GIL);
 the policy, the homeostat and the bookkeeping run in this thread, vectorised over the
-batch. (Splitting the batch into groups whose physics overlaps the other groups' policy
-was measured slower than this on a 2-core machine, so it is not offered.)
+batch. Per step this thread pays per operation, not per number (10 rows are tiny), so
+the loop keeps operations few: the network without module dispatch
+(:meth:`~neural_homeostat.agents.models.BetaPolicyNet.direct`), the Beta's sample and
+log-prob in one call without distribution objects
+(:func:`~neural_homeostat.agents.beta.sample_with_log_prob`), and, for batches on the
+CPU, writes through numpy views of the preallocated batch. Each gives the same values
+as the general path (tests hold them to it); ``scripts/profile_step.py`` prints the
+split of one step. (Splitting the batch into groups whose physics overlaps the other
+groups' policy was measured slower than this on a 2-core machine, and it would change
+the shapes the policy's float32 kernels see, hence their rounding, so it is not
+offered.)
 """
 
 from __future__ import annotations
@@ -27,6 +36,7 @@ from tensordict.nn import ProbabilisticTensorDictSequential
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import ExplorationType
 
+from neural_homeostat.agents.beta import IndependentBeta, sample_with_log_prob
 from neural_homeostat.envs import specs
 from neural_homeostat.envs.batched import BatchedHomeostatEnv
 from neural_homeostat.envs.factory import UnitBoxActions, to_env_action
@@ -70,6 +80,15 @@ def _policy_parts(policy) -> tuple[torch.nn.Module, type, dict, list[str]]:
     raise ValueError("the fast collector needs an actor of the form make_actor builds "
                      "(observation -> distribution parameters -> action); use "
                      "collector.backend=torchrl for another policy")
+
+
+def _numpy(tensor: torch.Tensor) -> np.ndarray:
+    """A CPU tensor's numpy view."""
+    return tensor.numpy()
+
+
+def _same(array: np.ndarray) -> np.ndarray:
+    return array
 
 
 class BatchCollector:
@@ -119,6 +138,16 @@ class BatchCollector:
         self.storing_device = torch.device(storing_device or self.policy_device)
         self.exploration_type = exploration_type
         self._on_device = bool(getattr(type(self._base), "on_device", False))
+        # The network without nn.Module's call machinery where it offers that, and
+        # sampling with its log-prob in one call for the Beta policy.
+        self._forward = getattr(self._net, "direct", self._net)
+        self._fused_beta = (self._dist_cls is IndependentBeta
+                            and exploration_type is ExplorationType.RANDOM
+                            and set(self._dist_kwargs) <= {"eps"})
+        # Batches on the CPU are written through numpy views of their tensors (a
+        # numpy row write costs a fraction of a torch indexed copy).
+        self._numpy_writes = (not self._on_device and self.storing_device.type == "cpu"
+                              and self.policy_device.type == "cpu")
         self._next_traj = 0
         self._traj_ids = torch.zeros(n, dtype=torch.int64)
         self._root: dict[str, np.ndarray] = {}
@@ -168,20 +197,32 @@ class BatchCollector:
     @torch.no_grad()
     def _act(self, obs: np.ndarray) -> tuple[torch.Tensor, ...]:
         """(policy action in its own space, env action as numpy, alpha, beta, log-prob)."""
-        o = torch.as_tensor(obs).to(self.policy_device)
-        params = self._net(o)
-        dist = self._dist_cls(**dict(zip(self._dist_names, params)), **self._dist_kwargs)
-        if self.exploration_type is ExplorationType.RANDOM:
-            action = dist.sample()
-        elif self.exploration_type is ExplorationType.DETERMINISTIC:
-            action = dist.deterministic_sample
+        o = (torch.from_numpy(obs) if self._numpy_writes
+             else torch.as_tensor(obs).to(self.policy_device))
+        params = self._forward(o)
+        if self._fused_beta:
+            action, log_prob = self._sample_with_log_prob(*params)
         else:
-            action = dist.mode
-        log_prob = dist.log_prob(action)
-        env_action = to_env_action(action) if self._unit_actions else action
-        if not self._on_device:
-            env_action = env_action.cpu().numpy()
+            dist = self._dist_cls(**dict(zip(self._dist_names, params)),
+                                  **self._dist_kwargs)
+            if self.exploration_type is ExplorationType.RANDOM:
+                action = dist.sample()
+            elif self.exploration_type is ExplorationType.DETERMINISTIC:
+                action = dist.deterministic_sample
+            else:
+                action = dist.mode
+            log_prob = dist.log_prob(action)
+        if self._on_device:
+            env_action = to_env_action(action) if self._unit_actions else action
+        else:  # in float32 either way: numpy's 2a - 1 rounds as torch's does
+            env_action = action.cpu().numpy()
+            env_action = to_env_action(env_action) if self._unit_actions else env_action
         return action, env_action, *params, log_prob
+
+    def _sample_with_log_prob(self, alpha: torch.Tensor, beta: torch.Tensor
+                              ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The Beta policy's sample and log-prob, as its distribution would give them."""
+        return sample_with_log_prob(alpha, beta, **self._dist_kwargs)
 
     def _allocate(self) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
         n, t, dev = self.num_envs, self.steps_per_batch, self.storing_device
@@ -218,19 +259,28 @@ class BatchCollector:
 
     def _collect(self, root_buf: dict, next_buf: dict) -> None:
         base = self._base
+        if self._numpy_writes:
+            root_buf = {k: v.numpy() for k, v in root_buf.items()}
+            next_buf = {k: v.numpy() for k, v in next_buf.items()}
+            policy_out, env_out = _numpy, _same
+        else:
+            policy_out = env_out = torch.as_tensor
+        root_obs = [(key, root_buf[key]) for key in _OBS_KEYS]
+        policy_keys = ("action", *self._dist_names, "action_log_prob")
+        policy_bufs = [root_buf[key] for key in policy_keys]
+        traj_buf = root_buf["traj_ids"]
+        next_keys = [(key, next_buf[key]) for key in _NEXT_KEYS]
         for t in range(self.steps_per_batch):
             root = self._root
             action, env_action, *params, log_prob = self._act(root[specs.OBSERVATION])
-            for key in _OBS_KEYS:
-                root_buf[key][:, t] = torch.as_tensor(root[key])
-            root_buf["action"][:, t] = action
-            for name, value in zip(self._dist_names, params):
-                root_buf[name][:, t] = value
-            root_buf["action_log_prob"][:, t] = log_prob
-            root_buf["traj_ids"][:, t] = self._traj_ids
+            for key, buf in root_obs:
+                buf[:, t] = env_out(root[key])
+            for buf, value in zip(policy_bufs, (action, *params, log_prob)):
+                buf[:, t] = policy_out(value)
+            traj_buf[:, t] = policy_out(self._traj_ids)
             out = base.step_arrays(env_action)
-            for key in _NEXT_KEYS:
-                next_buf[key][:, t] = torch.as_tensor(out[key])
+            for key, buf in next_keys:
+                buf[:, t] = env_out(out[key])
             self._root = self._after_step(out)
 
     def _after_step(self, out: dict) -> dict:

@@ -18,7 +18,7 @@ BUSY_TRP = dict(lattice_extent=2.0, n_blue=3, n_red=2, eat_radius=1.95,
 
 
 def _batches(kind, task, reward, overrides, cap, n_envs=3, frames=300, count=2,
-             physics_threads=1, exploration=ExplorationType.RANDOM):
+             physics_threads=1, exploration=ExplorationType.RANDOM, plain=False):
     env = make_env(task, RewardConfig.named(reward), num_envs=n_envs, seed=11,
                    max_episode_steps=cap, task_overrides=overrides,
                    physics_threads=physics_threads)
@@ -27,6 +27,9 @@ def _batches(kind, task, reward, overrides, cap, n_envs=3, frames=300, count=2,
                        env.action_spec.shape[-1])
     if kind == "fast":
         collector = BatchCollector(env, actor, frames, exploration_type=exploration)
+        if plain:  # the general path: module call, distribution object, torch writes
+            collector._forward = collector._net
+            collector._fused_beta = collector._numpy_writes = False
     else:
         collector = Collector(env, actor, frames_per_batch=frames, total_frames=-1,
                               env_device="cpu", policy_device="cpu",
@@ -70,6 +73,13 @@ def test_physics_threads_do_not_change_the_batch():
     two = _batches("fast", "trp", "shaped", BUSY_TRP, 50, n_envs=4, frames=200, count=1,
                    physics_threads=2)
     _assert_same(two[0], one[0])
+
+
+def test_the_fast_paths_give_the_general_paths_batches():
+    fast = _batches("fast", "thermal", "shaped", {}, 30, frames=150)
+    plain = _batches("fast", "thermal", "shaped", {}, 30, frames=150, plain=True)
+    for a, b in zip(fast, plain):
+        _assert_same(a, b)
 
 
 def test_deterministic_collection_takes_the_mean_action():
