@@ -17,6 +17,10 @@ Measures, in one run on this machine, in control steps (frames) per second:
      5b. the update at the paper's batch (300,000 steps, minibatch 50,000, 30 epochs):
      GAE over the whole batch plus one epoch, timed, the epoch counted 30 times;
 and the ratios 3/R, C/(R x cores) and C/ceiling. Prints a table and writes JSON.
+
+Where the time of one collector step goes (physics, transition, policy network,
+sampling, writes), in CPU time that a loaded machine inflates little:
+``python scripts/profile_step.py``.
 """
 
 from __future__ import annotations
