@@ -90,8 +90,8 @@ class BetaPolicyNet(nn.Module):
         self.beta_head = _orthogonal_linear(features, action_dim, head_gain)
 
     def forward(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self._concentrations(self.trunk(observation), self.alpha_head,
-                                    self.beta_head)
+        z = self.trunk(observation)
+        return self._concentrations(self.alpha_head(z), self.beta_head(z))
 
     def direct(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`forward` without ``nn.Module``'s call machinery: each layer's own
@@ -101,14 +101,14 @@ class BetaPolicyNet(nn.Module):
         z = observation
         for layer in self.trunk:
             z = layer.forward(z)
-        return self._concentrations(z, self.alpha_head.forward, self.beta_head.forward)
+        return self._concentrations(self.alpha_head.forward(z), self.beta_head.forward(z))
 
     @staticmethod
-    def _concentrations(z: torch.Tensor, alpha_head, beta_head
+    def _concentrations(h_alpha: torch.Tensor, h_beta: torch.Tensor
                         ) -> tuple[torch.Tensor, torch.Tensor]:
-        alpha = nn.functional.softplus(alpha_head(z)) + 1.0
-        beta = nn.functional.softplus(beta_head(z)) + 1.0
-        return alpha, beta
+        """``softplus(h) + 1`` of both heads' outputs."""
+        return (nn.functional.softplus(h_alpha) + 1.0,
+                nn.functional.softplus(h_beta) + 1.0)
 
 
 def make_actor(obs_dim: int, action_dim: int, hidden: Sequence[int] = (256, 64),
