@@ -54,12 +54,11 @@ class Timer:
         self.ns: dict[str, int] = {}
         self.calls: dict[str, int] = {}
         self._stack: list[list[int]] = []  # [start, time of children]
-        self.restore: list = []
+        self.restore: list[tuple] = []
 
     def wrap(self, owner, attr: str, label: str) -> None:
         original = getattr(owner, attr)
         timer = self
-        is_class = isinstance(owner, type)
 
         @functools.wraps(original)
         def timed(*args, **kwargs):
@@ -75,12 +74,11 @@ class Timer:
                 if timer._stack:
                     timer._stack[-1][1] += elapsed
 
-        if is_class:
-            setattr(owner, attr, timed)
-            self.restore.append((owner, attr, original))
-        else:
-            setattr(owner, attr, timed)
-            self.restore.append((owner, attr, None))
+        # What to put back: the owner's own attribute, or nothing (an instance whose
+        # method comes from its class loses the attribute it is given here).
+        own = isinstance(owner, type) or attr in vars(owner)
+        setattr(owner, attr, timed)
+        self.restore.append((owner, attr, original if own else None))
 
     def unwrap(self) -> None:
         for owner, attr, original in reversed(self.restore):
