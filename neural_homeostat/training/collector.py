@@ -197,8 +197,7 @@ class BatchCollector:
     @torch.no_grad()
     def _act(self, obs: np.ndarray) -> tuple[torch.Tensor, ...]:
         """(policy action in its own space, env action as numpy, alpha, beta, log-prob)."""
-        o = (torch.from_numpy(obs) if self._numpy_writes
-             else torch.as_tensor(obs).to(self.policy_device))
+        o = torch.as_tensor(obs).to(self.policy_device)
         params = self._forward(o)
         if self._fused_beta:
             action, log_prob = self._sample_with_log_prob(*params)
@@ -212,11 +211,9 @@ class BatchCollector:
             else:
                 action = dist.mode
             log_prob = dist.log_prob(action)
-        if self._on_device:
-            env_action = to_env_action(action) if self._unit_actions else action
-        else:  # in float32 either way: numpy's 2a - 1 rounds as torch's does
-            env_action = action.cpu().numpy()
-            env_action = to_env_action(env_action) if self._unit_actions else env_action
+        env_action = to_env_action(action) if self._unit_actions else action
+        if not self._on_device:
+            env_action = env_action.cpu().numpy()
         return action, env_action, *params, log_prob
 
     def _sample_with_log_prob(self, alpha: torch.Tensor, beta: torch.Tensor
