@@ -92,9 +92,24 @@ class BetaPolicyNet(nn.Module):
 
     def forward(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         z = self.trunk(observation)
-        alpha = nn.functional.softplus(self.alpha_head(z)) + 1.0
-        beta = nn.functional.softplus(self.beta_head(z)) + 1.0
-        return alpha, beta
+        return self._concentrations(self.alpha_head(z), self.beta_head(z))
+
+    def direct(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`forward` without ``nn.Module``'s call machinery: each layer's own
+        ``forward`` is called directly (no hooks run). The same operations, so the same
+        values; for the collector, which calls the network once per step on a small
+        batch, where that machinery costs more than the arithmetic."""
+        z = observation
+        for layer in self.trunk:
+            z = layer.forward(z)
+        return self._concentrations(self.alpha_head.forward(z), self.beta_head.forward(z))
+
+    @staticmethod
+    def _concentrations(h_alpha: torch.Tensor, h_beta: torch.Tensor
+                        ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``softplus(h) + 1`` of both heads' outputs."""
+        return (nn.functional.softplus(h_alpha) + 1.0,
+                nn.functional.softplus(h_beta) + 1.0)
 
 
 def make_actor(obs_dim: int, action_dim: int, hidden: Sequence[int] = (256, 64),
