@@ -65,6 +65,10 @@ def _log_density(alpha: torch.Tensor, beta: torch.Tensor, x: torch.Tensor,
             - log_beta).sum(-1)
 
 
+_SAMPLE_DIRICHLET = getattr(torch, "_sample_dirichlet", None)
+"""torch's Dirichlet sampling op (private; None in a torch without it)."""
+
+
 @torch.no_grad()
 def sample_with_log_prob(alpha: torch.Tensor, beta: torch.Tensor,
                          eps: float = LOG_PROB_EPS) -> tuple[torch.Tensor, torch.Tensor]:
@@ -78,8 +82,13 @@ def sample_with_log_prob(alpha: torch.Tensor, beta: torch.Tensor,
     ``(..., d)``; ``s`` has it too and the log-prob is ``(...)``.
     """
     # torch._sample_dirichlet is the op Dirichlet.rsample calls; its name is private,
-    # so a test holds this to IndependentBeta.sample under the same seed.
-    sample = torch._sample_dirichlet(torch.stack([alpha, beta], -1)).select(-1, 0)
+    # so a test holds this to IndependentBeta.sample under the same seed, and a torch
+    # without it takes the distribution's own path (the same draw, only slower).
+    if _SAMPLE_DIRICHLET is None:
+        dist = IndependentBeta(alpha, beta, eps=eps)
+        sample = dist.sample()
+        return sample, dist.log_prob(sample)
+    sample = _SAMPLE_DIRICHLET(torch.stack([alpha, beta], -1)).select(-1, 0)
     x = sample.clamp(eps, 1.0 - eps)
     return sample, _log_density(alpha, beta, x, _log_beta_function(alpha, beta))
 

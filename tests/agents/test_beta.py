@@ -169,3 +169,15 @@ def test_sample_with_log_prob_repeats_the_distributions_sample_and_log_prob_bit_
     fused_sample, fused_log_prob = sample_with_log_prob(alpha, beta, eps=1e-4)
     assert torch.equal(fused_sample, sample)
     assert torch.equal(fused_log_prob, log_prob)
+
+
+def test_sample_with_log_prob_falls_back_to_the_distribution_without_the_private_op(
+        monkeypatch):
+    alpha, beta = torch.full((4, 8), 2.0), torch.full((4, 8), 5.0)
+    torch.manual_seed(3)
+    fused = sample_with_log_prob(alpha, beta)
+    from neural_homeostat.agents import beta as beta_module
+    monkeypatch.setattr(beta_module, "_SAMPLE_DIRICHLET", None)
+    torch.manual_seed(3)
+    fallback = sample_with_log_prob(alpha, beta)
+    assert torch.equal(fused[0], fallback[0]) and torch.equal(fused[1], fallback[1])
