@@ -15,6 +15,10 @@ episodes (``random_policy.csv``):
   the largest standard deviation its ``eval/length_min`` and ``eval/length_max`` allow,
   (max - min) / 2 * sqrt(k / (k - 1)) for k episodes, so that the verdict below can
   only be more cautious.
+- The **first test length** is the mean test length of each run's first evaluation
+  (mean over seeds), beside the final one: a run that beats the random policy from its
+  first evaluation on (a property of the untrained Beta policy, whose actions are
+  smaller than the uniform policy's) has not learnt that by training.
 - **learnt?** compares the final test length L (mean over seeds) with the random
   policy's mean length R: with SE = sqrt(s²/n + s_r²/n_r) (s, n: the pooled standard
   deviation and number of test episodes; s_r, n_r: the same over the random policy's
@@ -94,6 +98,7 @@ def final_evaluation(run: Run, root: Path | None = None) -> dict[str, Any]:
         "run": str(folder), "task": run.task_label, "reward": run.reward,
         "seed": run.seed, "status": run.status, "finished": run.finished,
         "eval_iteration": math.nan, "frames": math.nan, "test_length_mean": math.nan,
+        "first_eval_iteration": math.nan, "first_test_length_mean": math.nan,
         "test_length_min": math.nan, "test_length_max": math.nan,
         "deaths_cumulative": math.nan, "test_episodes": math.nan,
         "test_length_std": math.nan, "test_length_std_is_bound": False,
@@ -104,9 +109,11 @@ def final_evaluation(run: Run, root: Path | None = None) -> dict[str, Any]:
     evaluated = run.metrics.dropna(subset=[column])
     if evaluated.empty:
         return row
-    last = evaluated.iloc[-1]
+    last, first = evaluated.iloc[-1], evaluated.iloc[0]
     iteration = int(last["iteration"])
-    row.update(eval_iteration=iteration, frames=_value(last, FRAMES),
+    row.update(first_eval_iteration=int(first["iteration"]),
+               first_test_length_mean=float(first[column]),
+               eval_iteration=iteration, frames=_value(last, FRAMES),
                test_length_mean=float(last[column]),
                test_length_min=_value(last, EVAL_MIN),
                test_length_max=_value(last, EVAL_MAX),
@@ -194,6 +201,9 @@ def results_table(runs: Sequence[Run], random_episodes: pd.DataFrame | None,
                 "iteration_max": int(g["eval_iteration"].max()),
                 "frames_min": g["frames"].min(), "frames_max": g["frames"].max(),
                 "test_length_mean": mean,
+                "first_iteration_min": int(g["first_eval_iteration"].min()),
+                "first_iteration_max": int(g["first_eval_iteration"].max()),
+                "first_test_length_mean": float(g["first_test_length_mean"].mean()),
                 "test_length_seed_min": float(g["test_length_mean"].min()),
                 "test_length_seed_max": float(g["test_length_mean"].max()),
                 "test_episodes": n, "test_length_std": std,
@@ -228,6 +238,7 @@ def _span(low: float, high: float) -> str:
 
 HEADER = ("task", "reward", "runs (seeds)", "finished", "iterations", "frames",
           "final test length, mean over seeds", "range over seeds",
+          "first test length (iteration)",
           "test episodes: n, std", "min–max over test episodes",
           "cumulative deaths, mean (range)", "random policy: mean ± std (n)",
           "(L − R) / SE", "learnt?", "paper")
@@ -244,6 +255,8 @@ def to_markdown(table: pd.DataFrame) -> str:
             _span(r["iteration_min"], r["iteration_max"]),
             _span(r["frames_min"], r["frames_max"]), _num(r["test_length_mean"]),
             _span(r["test_length_seed_min"], r["test_length_seed_max"]),
+            f"{_num(r['first_test_length_mean'])} "
+            f"({_span(r['first_iteration_min'], r['first_iteration_max'])})",
             f"{r['test_episodes']}, {_num(r['test_length_std'])}"
             + ("*" if r["test_spread_bounded_runs"] else ""),
             _span(r["test_length_min"], r["test_length_max"]),
@@ -259,7 +272,10 @@ def to_markdown(table: pd.DataFrame) -> str:
 NOTES = """\
 Episode lengths in control steps (20 per second). Each run enters at its final
 evaluation (the last iteration with test runs: {episodes} with stochastic actions);
-range over seeds: the lowest and highest seed's mean. Test episodes: the number and the
+range over seeds: the lowest and highest seed's mean. First test length: the mean at
+each run's first evaluation (its iteration), mean over seeds: what training added is
+the final length against this one, not against the random policy (the untrained Beta
+policy's actions are smaller than uniform ones). Test episodes: the number and the
 standard deviation of the lengths of every test episode of those evaluations, pooled
 over seeds, from `summary.json`; * marks a row with a run that has none (still
 running): its spread is taken as the largest its min and max allow. Min–max from

@@ -123,6 +123,8 @@ EXPECTED = {
         "runs": 2, "seeds": "0 1", "finished": 2, "iteration_min": 4, "iteration_max": 4,
         "frames_min": 4000, "frames_max": 4000, "test_length_mean": 800,
         "test_length_seed_min": 700, "test_length_seed_max": 900, "test_episodes": 6,
+        "first_test_length_mean": 255, "first_iteration_min": 2,
+        "first_iteration_max": 2,
         "test_spread_bounded_runs": 1, "test_length_std": STD_SHAPED,
         "test_length_min": 600, "test_length_max": 1000, "deaths_cumulative_mean": 25,
         "deaths_cumulative_min": 20, "deaths_cumulative_max": 30,
@@ -133,6 +135,7 @@ EXPECTED = {
         "runs": 2, "seeds": "0 1", "finished": 1, "iteration_min": 2, "iteration_max": 4,
         "frames_min": 2000, "frames_max": 4000, "test_length_mean": 250,
         "test_length_seed_min": 200, "test_length_seed_max": 300, "test_episodes": 6,
+        "first_test_length_mean": 175,  # seed 1's first evaluation is also its last
         "test_spread_bounded_runs": 1, "test_length_std": STD_HOMEO,
         "test_length_min": 100, "test_length_max": 500, "deaths_cumulative_mean": 32.5,
         "deaths_cumulative_min": 25, "deaths_cumulative_max": 40,
@@ -175,7 +178,7 @@ def test_the_markdown_table_prints_the_same_numbers(made):
     shaped = next(line for line in lines if line.startswith("| trp | shaped |"))
     cells = [c.strip() for c in shaped.strip("|").split("|")]
     assert cells == ["trp", "shaped", "2 (0, 1)", "2 of 2", "4", "4,000", "800",
-                     "700–900", f"6, {STD_SHAPED:,.1f}*", "600–1,000", "25 (20–30)",
+                     "700–900", "255 (2)", f"6, {STD_SHAPED:,.1f}*", "600–1,000", "25 (20–30)",
                      "500 ± 100 (3)", f"{300 / SE_SHAPED:+.1f}", "yes", "best (Fig. 3)"]
     homeo = next(line for line in lines if line.startswith("| trp | homeo |"))
     assert "| 32.5 (25–40) |" in homeo and "| 2–4 |" in homeo
