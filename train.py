@@ -7,6 +7,9 @@
 The config lives in ``conf/`` (see ``conf/config.yaml``); the loop in
 ``neural_homeostat.training``. Errors in the config or the checkpoint end with one
 ``error: ...`` line and exit status 2; Ctrl-C saves a checkpoint and exits with 130.
+A run never writes into another run's directory: ``hydra.run.dir=`` (or, with ``-m``,
+``hydra.sweep.dir=``) must be new or empty, and a directory a run is writing in is
+locked (``neural_homeostat.training.run_dir``); both are checked before Hydra writes.
 """
 
 from __future__ import annotations
@@ -26,7 +29,9 @@ import neural_homeostat.envs.factory  # noqa: E402,F401  (its imports set warnin
 from neural_homeostat.cli import (hydra_job_started, remove_if_fresh,  # noqa: E402
                                   run_hydra)
 from neural_homeostat.training import (CheckpointError, ConfigError,  # noqa: E402
-                                       TrainingInterrupted, register_configs, train)
+                                       RunDirError, TrainingInterrupted,
+                                       register_configs, train)
+from neural_homeostat.training.run_dir import claim_command_line  # noqa: E402
 
 register_configs()
 
@@ -34,13 +39,12 @@ register_configs()
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> dict:
     hydra_job_started()
-    run_dir = HydraConfig.get().runtime.output_dir
+    run_dir = HydraConfig.get().runtime.output_dir  # a resumed run's: <run>/resumed/<time>
     try:
         return train(cfg, run_dir=run_dir)
-    except (ConfigError, CheckpointError) as err:
-        if not cfg.resume:  # a failed start leaves no directory of its own behind
-            logging.shutdown()
-            remove_if_fresh(run_dir)
+    except (ConfigError, CheckpointError, RunDirError) as err:
+        logging.shutdown()  # a failed start leaves no directory of its own behind
+        remove_if_fresh(run_dir)
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
     except TrainingInterrupted as err:
@@ -80,7 +84,9 @@ def resolve_resume(argv: list[str]) -> None:
 if __name__ == "__main__":
     try:
         resolve_resume(sys.argv)
-    except CheckpointError as err:
+        claimed = claim_command_line(sys.argv[1:])
+    except (CheckpointError, RunDirError) as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
-    sys.exit(run_hydra(main))
+    with claimed:
+        sys.exit(run_hydra(main))

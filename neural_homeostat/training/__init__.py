@@ -21,13 +21,14 @@ from neural_homeostat.training.factories import (Learner, env_maker, env_sizes,
 from neural_homeostat.training.loop import train
 from neural_homeostat.training.policy import (ACTOR, policy_sizes, read_policy,
                                               read_policy_file, write_policy_file)
+from neural_homeostat.training.run_dir import RunDirError
 from neural_homeostat.training.runtime import TrainingInterrupted, torch_threads
 from neural_homeostat.training.timing import compose_config, time_one_iteration
 from neural_homeostat.training.update import ppo_update
 
 __all__ = ["ACTOR", "CheckpointError", "ConfigError", "ENV_SCHEMAS", "EvalResult",
            "LAST_CHECKPOINT",
-           "Learner", "RewardSchema", "TrainConfig", "TrainingInterrupted",
+           "Learner", "RewardSchema", "RunDirError", "TrainConfig", "TrainingInterrupted",
            "checkpoint_dir", "compose_config", "env_maker", "env_sizes",
            "load_checkpoint", "make_collector", "make_learner", "make_models",
            "policy_sizes", "ppo_update", "read_policy", "read_policy_file", "write_policy_file", "register_configs", "run_episodes",

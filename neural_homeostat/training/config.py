@@ -26,6 +26,7 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 
 from neural_homeostat.homeostasis.rewards import PAPER_REWARDS, REWARDS, RewardConfig
 from neural_homeostat.registry import TASKS, validate_config
+from neural_homeostat.training.run_dir import unused_path
 
 
 class ConfigError(ValueError):
@@ -280,10 +281,11 @@ def register_configs() -> None:
 
 def _run_dir(resume: Optional[str], fresh: str, stamp: str) -> str:
     """``hydra.run.dir``: ``fresh`` for a new run; a resumed run keeps its own directory
-    and Hydra's files of the resuming call go to ``<run>/resumed/<stamp>``."""
+    and Hydra's files of the resuming call go to ``<run>/resumed/<stamp>``. Either name
+    gets a suffix ``_1``, ``_2``, ... if it exists already (two calls in one second)."""
     if resume in (None, "", "None", "null"):
-        return fresh
-    return f"{resume}/resumed/{stamp}"
+        return unused_path(fresh)
+    return unused_path(f"{resume}/resumed/{stamp}")
 
 
 def _register_resolvers() -> None:

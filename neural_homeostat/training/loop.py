@@ -39,9 +39,11 @@ from neural_homeostat.training.evaluate import EvalResult, evaluate, nan_metrics
 from neural_homeostat.training.loggers import RunLogger, make_loggers
 from neural_homeostat.training.metrics import (batch_episodes, batch_metrics, columns,
                                                eval_keys)
+from neural_homeostat.training.run_dir import locked
 from neural_homeostat.training.run_state import (CONFIG_FILE, Progress, begin, container,
                                                  flat, open_run, report_line,
-                                                 restore_collector, save, summary)
+                                                 restore_collector, run_directory, save,
+                                                 summary)
 from neural_homeostat.training.runtime import (TrainingInterrupted, interrupted,
                                                torch_threads, watch_ctrl_c)
 from neural_homeostat.training.schedule import Stream, derive_seed, linear_lr
@@ -56,6 +58,10 @@ SUMMARY_FILE = "summary.json"
 def train(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     """Runs one training run, or continues one (``cfg.resume``); returns the summary.
 
+    The run holds its directory's lock throughout (:mod:`~neural_homeostat.training.
+    run_dir`): a second writer fails at once, and a new run never writes into a
+    directory that holds another run's files.
+
     Args:
       cfg: the composed config (``conf/config.yaml``).
       run_dir: where a new run writes (a resumed run writes in its own directory).
@@ -63,9 +69,17 @@ def train(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     Raises:
       ConfigError: a value the run cannot use.
       CheckpointError: ``resume`` points at a missing or damaged checkpoint.
+      RunDirError: the directory holds another run's files, or another run writes in it.
       TrainingInterrupted: Ctrl-C; the last completed iteration is checkpointed.
     """
-    cfg, run_dir, state = open_run(cfg, run_dir)
+    run_dir = run_directory(cfg, run_dir)
+    with locked(run_dir):
+        cfg, state = open_run(cfg, run_dir)
+        return _run(cfg, run_dir, state)
+
+
+def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[str, Any]:
+    """:func:`train` once its directory is locked and its checkpoint read."""
     validate(cfg)
     device = factories.pick_device(cfg.device)
     task = task_config(cfg.env)

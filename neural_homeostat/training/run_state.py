@@ -23,6 +23,7 @@ from neural_homeostat.training import checkpoint as ckpt
 from neural_homeostat.training.collector import BatchCollector
 from neural_homeostat.training.config import ENV_SCHEMAS, ConfigError
 from neural_homeostat.training.factories import Learner
+from neural_homeostat.training.run_dir import check_new_run
 
 log = logging.getLogger(__name__)
 
@@ -154,17 +155,26 @@ def resumed_config(cfg: DictConfig, stored: dict[str, Any]) -> DictConfig:
     return stored_cfg
 
 
-def open_run(cfg: DictConfig, run_dir: str | Path | None
-             ) -> tuple[DictConfig, Path, dict[str, Any] | None]:
-    """The config, directory and checkpoint of the run :func:`train` is to do: a new
-    run in ``run_dir`` (checkpoint None), or, with ``cfg.resume``, the stored run."""
+def run_directory(cfg: DictConfig, run_dir: str | Path | None) -> Path:
+    """Where :func:`train` writes: the run of ``cfg.resume``, else ``run_dir``."""
+    if cfg.resume:
+        return Path(cfg.resume)
+    if run_dir is None:
+        raise ConfigError("train() needs a run directory for a new run")
+    return Path(run_dir)
+
+
+def open_run(cfg: DictConfig, run_dir: Path
+             ) -> tuple[DictConfig, dict[str, Any] | None]:
+    """The config and checkpoint of the run :func:`train` is to do in ``run_dir``
+    (:func:`run_directory`), whose lock the caller holds: a new run (checkpoint None;
+    the directory must hold no other run's files), or, with ``cfg.resume``, the
+    stored run."""
     if not cfg.resume:
-        if run_dir is None:
-            raise ConfigError("train() needs a run directory for a new run")
-        return cfg, Path(run_dir), None
-    run_dir = Path(cfg.resume)
+        check_new_run(run_dir)
+        return cfg, None
     state = ckpt.load(ckpt.checkpoint_dir(run_dir) / ckpt.LAST)
-    return resumed_config(cfg, state["config"]), run_dir, state
+    return resumed_config(cfg, state["config"]), state
 
 
 def begin(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
@@ -179,6 +189,7 @@ def begin(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
         return progress
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / CONFIG_FILE).write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    log.info("new run in %s: %d iterations", run_dir, cfg.iterations)
     return Progress()
 
 
@@ -219,6 +230,6 @@ def report_line(row: dict[str, Any], progress: Progress, iterations: int) -> str
 
 
 __all__ = ["CONFIG_FILE", "Counters", "Progress", "RUNTIME_KEYS", "begin",
-           "checkpoint_payload", "container",
-           "flat", "open_run", "report_line", "restore", "restore_collector",
-           "resumed_config", "save", "summary"]
+           "checkpoint_payload", "container", "flat", "open_run", "report_line",
+           "restore", "restore_collector", "resumed_config", "run_directory", "save",
+           "summary"]

@@ -1,0 +1,353 @@
+"""Run directories: one writer at a time, and never into another run's files.
+
+- A new run writes only in a directory that is new, empty, or holds nothing but what
+  Hydra wrote for this very call (``.hydra/``, ``train.log``): a directory with another
+  run's files is continued with ``resume=``, never written over (:func:`check_new_run`;
+  ``train.py`` checks the directories its command line names before Hydra writes in
+  them, :func:`claim_command_line`).
+- While a run writes, it holds ``<run>/.lock``: an exclusive ``flock`` on a file that
+  names the holder (``"<pid> <host>"``). A second writer, a new run or a second
+  ``resume=``, fails at once naming the holder (:class:`RunDirError`). The kernel drops a
+  ``flock`` when its process ends, however it ends; a clean end (an exception, Ctrl-C
+  included) also removes the file. A file left by a process that was killed
+  (``kill -9``, a power cut) is taken over with a warning when that process is gone
+  from this host; one that names another host, or a process of this host that still
+  runs, is never taken over: the error says to remove it if no run uses the directory.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import fcntl
+import logging
+import os
+import socket
+from pathlib import Path
+from typing import Iterator, Sequence
+
+from neural_homeostat.cli import HYDRA_OWN_FILES, remove_if_fresh
+
+log = logging.getLogger(__name__)
+
+LOCK_FILE = ".lock"
+"""The lock of a run directory, at its root, while a run writes in it."""
+HOST = socket.gethostname()
+
+
+class RunDirError(RuntimeError):
+    """A directory this run may not write in: another run's files, or a run in it."""
+
+
+# ---------------------------------------------------------------------------- lock
+@dataclasses.dataclass(frozen=True)
+class Holder:
+    """The process a lock file names."""
+
+    pid: int
+    host: str
+
+    def __str__(self) -> str:
+        return f"PID {self.pid} on {self.host}"
+
+    def gone(self) -> bool:
+        """Whether it surely no longer runs: it was on this host and is not there now
+        (or is this very process, which does not hold the lock)."""
+        if self.host != HOST:
+            return False
+        if self.pid == os.getpid():
+            return True
+        try:
+            os.kill(self.pid, 0)
+        except ProcessLookupError:
+            return True
+        except PermissionError:  # alive, another user's
+            return False
+        return False
+
+
+def _read_holder(fd: int) -> Holder | None:
+    os.lseek(fd, 0, os.SEEK_SET)
+    words = os.read(fd, 512).decode("utf-8", "replace").split()
+    try:
+        return Holder(int(words[0]), words[1] if len(words) > 1 else "?")
+    except (IndexError, ValueError):
+        return None
+
+
+def _same_file(fd: int, path: Path) -> bool:
+    try:
+        return os.path.samestat(os.fstat(fd), os.stat(path))
+    except FileNotFoundError:
+        return False
+
+
+class RunLock:
+    """The exclusive lock on a run directory, ``<run_dir>/.lock`` (see the module).
+
+    :meth:`acquire` makes the directory if it is missing; :meth:`release` removes the
+    lock file, and the directory again if this lock made it and it is left empty.
+    """
+
+    def __init__(self, run_dir: str | os.PathLike) -> None:
+        self.run_dir = Path(run_dir)
+        self.path = self.run_dir / LOCK_FILE
+        self._fd: int | None = None
+        self._made: Path | None = None
+
+    def acquire(self) -> None:
+        """Takes the lock. Raises :class:`RunDirError` naming the holder when another
+        process holds it, or when a lock file it cannot prove stale names one."""
+        made = _make_dirs(self.run_dir)
+        try:
+            fd = self._open_locked()
+            previous = _read_holder(fd)
+            if previous is not None and not previous.gone():
+                os.close(fd)
+                raise RunDirError(
+                    f"{self.run_dir} is locked by {previous} ({self.path}); if no run "
+                    f"uses the directory any more, remove that file")
+        except BaseException:
+            _remove_empty(self.run_dir, made)
+            raise
+        if previous is not None:
+            log.warning("%s: taking over the lock of %s, which no longer runs (it was "
+                        "killed before it could remove the lock)", self.run_dir, previous)
+        os.ftruncate(fd, 0)
+        os.lseek(fd, 0, os.SEEK_SET)
+        os.write(fd, f"{os.getpid()} {HOST}\n".encode())
+        os.fsync(fd)
+        self._fd, self._made = fd, made
+
+    def _open_locked(self) -> int:
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = _read_holder(fd)  # empty for the moment its holder writes it
+                os.close(fd)
+                raise RunDirError(f"{self.run_dir} is in use by "
+                                  f"{holder or 'another process'}, which holds "
+                                  f"{self.path}") from None
+            if _same_file(fd, self.path):
+                return fd
+            os.close(fd)  # its holder released and removed it meanwhile: try again
+
+    def release(self) -> None:
+        """Removes the lock file and drops the lock (nothing if not held)."""
+        if self._fd is None:
+            return
+        fd, self._fd = self._fd, None
+        if _same_file(fd, self.path):
+            self.path.unlink(missing_ok=True)
+        os.close(fd)
+        _remove_empty(self.run_dir, self._made)
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+
+def _make_dirs(path: Path) -> Path | None:
+    """Makes ``path`` and its missing parents; the top-most folder it made, or None."""
+    missing = [p for p in (path, *path.parents) if not p.exists()]
+    path.mkdir(parents=True, exist_ok=True)
+    return missing[-1] if missing else None
+
+
+def _remove_empty(path: Path, made: Path | None) -> None:
+    """Removes ``path`` and its parents up to ``made`` while they are empty."""
+    if made is None:
+        return
+    for folder in (path, *path.parents):
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+        if folder == made:
+            return
+
+
+_HELD: dict[str, RunLock] = {}
+"""The locks this process holds, by the run directory's real path."""
+
+
+@contextlib.contextmanager
+def locked(run_dir: str | os.PathLike) -> Iterator[RunLock]:
+    """Holds the lock of ``run_dir`` for the block (see :class:`RunLock`); within one
+    process it is re-entrant, so ``train.py`` can take it before Hydra starts and the
+    training run inside take it again."""
+    key = os.path.realpath(run_dir)
+    if key in _HELD:
+        yield _HELD[key]
+        return
+    lock = RunLock(run_dir)
+    lock.acquire()
+    _HELD[key] = lock
+    try:
+        yield lock
+    finally:
+        del _HELD[key]
+        lock.release()
+
+
+# ----------------------------------------------------------------- whose files
+def foreign_files(run_dir: str | os.PathLike,
+                  allowed: Sequence[str] = (LOCK_FILE,)) -> list[str]:
+    """The names in ``run_dir`` other than ``allowed`` (none if it does not exist)."""
+    try:
+        return sorted(p.name for p in Path(run_dir).iterdir() if p.name not in allowed)
+    except (FileNotFoundError, NotADirectoryError):
+        return []
+
+
+def _listing(names: list[str]) -> str:
+    shown = ", ".join(names[:4])
+    return shown + (f" and {len(names) - 4} more" if len(names) > 4 else "")
+
+
+def _has_checkpoint(run_dir: Path) -> bool:
+    return (run_dir / "checkpoints" / "last.pt").is_file()
+
+
+def check_new_run(run_dir: str | os.PathLike) -> None:
+    """Before a new run writes in ``run_dir``: it may hold only Hydra's own files of
+    this call and the lock. Raises :class:`RunDirError` naming what else is there."""
+    others = foreign_files(run_dir, (*HYDRA_OWN_FILES, LOCK_FILE))
+    if others:
+        raise RunDirError(_taken_message(f"the run directory {run_dir}", Path(run_dir),
+                                         others, resuming=False))
+
+
+def _taken_message(what: str, path: Path, names: list[str], resuming: bool) -> str:
+    held = f"{what} already holds {_listing(names)}"
+    if resuming:
+        return (f"{held}; a resumed run keeps Hydra's files in <run>/resumed/: leave "
+                f"hydra.run.dir out, or name a new directory")
+    if _has_checkpoint(path):
+        return (f"{held} (a run); continue it with resume={path}, or choose another "
+                f"directory")
+    return (f"{held}; a new run needs a new or empty directory (remove it, or choose "
+            f"another)")
+
+
+def _check_unused(key: str, path: Path, resuming: bool) -> None:
+    """``key=path`` of the command line names a directory that is absent or empty;
+    otherwise raises :class:`RunDirError`, naming the run that holds it if one does.
+    Reads only: changes nothing in ``path``."""
+    if path.exists() and not path.is_dir():
+        raise RunDirError(f"{key}={path} is a file; expected a directory")
+    names = foreign_files(path, ())
+    if not names:
+        return
+    holder = None if os.path.realpath(path) in _HELD else _live_holder(path)
+    if holder is not None:  # (this very command's resume=, if it holds the lock)
+        raise RunDirError(f"{key}={path} is in use by {holder}, which holds "
+                          f"{path / LOCK_FILE}")
+    raise RunDirError(_taken_message(f"{key}={path}", path, names, resuming))
+
+
+def _live_holder(run_dir: Path) -> Holder | str | None:
+    """Who holds ``run_dir``'s lock now, without taking it (None: nobody)."""
+    try:
+        fd = os.open(run_dir / LOCK_FILE, os.O_RDONLY | os.O_CLOEXEC)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return _read_holder(fd) or "another process"
+    else:
+        return None
+    finally:
+        os.close(fd)  # drops the shared lock this took
+
+
+@contextlib.contextmanager
+def _new_directory(key: str, path: Path, resuming: bool) -> Iterator[None]:
+    """Holds the lock of the directory ``key=path`` names for a new run (or a sweep),
+    made if missing; if the command fails, a directory left with nothing but Hydra's
+    files of this call is removed."""
+    ok = False
+    try:
+        with locked(path):
+            others = foreign_files(path)  # a run that started into it meanwhile
+            if others:
+                raise RunDirError(_taken_message(f"{key}={path}", path, others, resuming))
+            try:
+                yield
+                ok = True
+            except SystemExit as exit_:
+                ok = exit_.code in (0, None)
+                raise
+    finally:
+        if not ok:
+            remove_if_fresh(path)
+
+
+def _override(argv: Sequence[str], key: str) -> str | None:
+    """The value of ``key=value`` on a Hydra command line (None if absent)."""
+    for arg in argv:
+        name, eq, value = arg.partition("=")
+        if eq and name.lstrip("+") == key:
+            if len(value) > 1 and value[0] == value[-1] and value[0] in "'\"":
+                value = value[1:-1]
+            return value
+    return None
+
+
+def claim_command_line(argv: Sequence[str]) -> contextlib.ExitStack:
+    """Before Hydra starts (it writes ``.hydra/`` and ``train.log`` into the run
+    directory first thing): checks and locks the directories a ``train.py`` command
+    line names, and holds them until the returned stack is closed.
+
+    - ``resume=<run>``: the run's lock;
+    - ``hydra.run.dir=<dir>`` (or ``hydra.sweep.dir`` with ``-m``): it must be absent
+      or empty; it is made, and its lock held (a run that starts into it at the same
+      moment fails on the lock).
+
+    Hydra's default directories carry the time and are made unique (see
+    :func:`unused_path`); an interpolated value is left to the run's own check.
+
+    Raises:
+      RunDirError: a directory holds another run's files, or a run holds it.
+    """
+    multirun = any(a in ("-m", "--multirun") for a in argv) or (
+        (_override(argv, "hydra.mode") or "").upper() == "MULTIRUN")
+    resume = _override(argv, "resume")
+    resuming = resume not in (None, "", "null", "None")
+    stack = contextlib.ExitStack()
+    try:
+        if resuming:
+            stack.enter_context(locked(resume))
+        key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
+        value = _override(argv, key)
+        if value and "${" not in value:
+            _check_unused(key, Path(value), resuming)
+            stack.enter_context(_new_directory(key, Path(value), resuming))
+    except BaseException:
+        stack.close()
+        raise
+    return stack
+
+
+_UNUSED: dict[str, str] = {}
+
+
+def unused_path(path: str) -> str:
+    """``path``, or ``path_1``, ``path_2``, ... the first that does not exist: Hydra's
+    default run directory names the second, so two runs started in the same second
+    get two directories. The same ``path`` gives the same answer for the life of the
+    process (Hydra may evaluate the name more than once)."""
+    if path not in _UNUSED:
+        candidate, n = path, 0
+        while os.path.lexists(candidate):
+            n += 1
+            candidate = f"{path}_{n}"
+        _UNUSED[path] = candidate
+    return _UNUSED[path]
+
+
+__all__ = ["HOST", "Holder", "LOCK_FILE", "RunDirError", "RunLock", "check_new_run",
+           "claim_command_line", "foreign_files", "locked", "unused_path"]

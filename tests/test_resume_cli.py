@@ -1,0 +1,138 @@
+"""``train.py`` and run directories on the command line: a new run never writes into
+another run's directory, and one writer at a time (the in-process cases are in
+``tests/training/test_run_dir.py``)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from neural_homeostat.training import checkpoint as ckpt
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _env() -> dict[str, str]:
+    return {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+            "HYDRA_FULL_ERROR": "0"}
+
+
+def run_train(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], cwd=ROOT,
+                          env=_env(), capture_output=True, text=True, timeout=timeout)
+
+
+def error_lines(done: subprocess.CompletedProcess) -> list[str]:
+    return done.stderr.strip().splitlines()
+
+
+def snapshot(root: Path) -> dict[str, tuple]:
+    """Every file under ``root`` with its digest and modification time, and every
+    folder: what a command that changes nothing leaves as it was."""
+    out: dict[str, tuple] = {}
+    for path in sorted(root.rglob("*")):
+        key = str(path.relative_to(root))
+        if path.is_file():
+            out[key] = (hashlib.sha256(path.read_bytes()).hexdigest(),
+                        path.stat().st_mtime_ns)
+        else:
+            out[key] = ("folder",)
+    return out
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("finished") / "run"
+    done = run_train("experiment=tiny", f"hydra.run.dir={run}")
+    assert done.returncode == 0, done.stderr[-2000:]
+    return run
+
+
+# --------------------------------------------------- never into another run's files
+def test_a_new_run_into_a_finished_runs_directory_fails_and_changes_nothing(
+        finished_run):
+    before = snapshot(finished_run)
+    done = run_train("experiment=tiny", f"hydra.run.dir={finished_run}")
+    assert done.returncode == 2
+    assert error_lines(done) == [
+        f"error: hydra.run.dir={finished_run} already holds .hydra, checkpoints, "
+        f"config.yaml, metrics.csv and 3 more (a run); continue it with "
+        f"resume={finished_run}, or choose another directory"]
+    assert snapshot(finished_run) == before  # Hydra's .hydra/ and train.log too
+
+
+def test_a_new_run_into_a_directory_with_other_files_fails_and_keeps_them(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    done = run_train("experiment=tiny", f"hydra.run.dir={tmp_path}")
+    assert done.returncode == 2
+    assert error_lines(done) == [
+        f"error: hydra.run.dir={tmp_path} already holds notes.txt; a new run needs a "
+        f"new or empty directory (remove it, or choose another)"]
+    assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
+
+
+def test_a_sweep_into_a_used_sweep_directory_fails_and_changes_nothing(tmp_path):
+    sweep = tmp_path / "sweep"
+    (sweep / "0_reward=shaped").mkdir(parents=True)
+    (sweep / "multirun.yaml").write_text("an earlier sweep\n")
+    before = snapshot(sweep)
+    done = run_train("-m", "experiment=tiny", "reward=shaped,homeo",
+                     f"hydra.sweep.dir={sweep}")
+    assert done.returncode == 2
+    lines = error_lines(done)
+    assert len(lines) == 1 and lines[0].startswith(f"error: hydra.sweep.dir={sweep} "
+                                                   f"already holds 0_reward=shaped")
+    assert snapshot(sweep) == before
+
+
+def test_a_resume_whose_hydra_run_dir_is_the_run_itself_fails_and_changes_nothing(
+        finished_run):
+    before = snapshot(finished_run)
+    done = run_train(f"resume={finished_run}", f"hydra.run.dir={finished_run}")
+    assert done.returncode == 2
+    lines = error_lines(done)
+    assert len(lines) == 1 and "a resumed run keeps Hydra's files in <run>/resumed/" in lines[0]
+    assert snapshot(finished_run) == before
+
+
+# ------------------------------------------------------------- one writer at a time
+def test_a_second_writer_fails_at_once_naming_the_first_and_leaves_its_files(tmp_path):
+    run = tmp_path / "run"
+    first = subprocess.Popen([sys.executable, str(ROOT / "train.py"), "experiment=tiny",
+                              "iterations=100000", f"hydra.run.dir={run}"], cwd=ROOT,
+                             env=_env(), stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not (run / "checkpoints" / ckpt.LAST).is_file():
+            assert first.poll() is None, first.stderr.read()[-2000:]
+            assert time.monotonic() < deadline, "the first run never checkpointed"
+            time.sleep(0.2)
+        hydra_files = snapshot(run / ".hydra")
+        holder = f"PID {first.pid} on {socket.gethostname()}"
+        resumed = run_train(f"resume={run}")
+        new = run_train("experiment=tiny", f"hydra.run.dir={run}")
+        assert first.poll() is None  # it ran on throughout
+    finally:
+        first.send_signal(signal.SIGINT)
+        _, first_err = first.communicate(timeout=120)
+    assert error_lines(resumed) == [
+        f"error: {run} is in use by {holder}, which holds {run / '.lock'}"]
+    assert error_lines(new) == [
+        f"error: hydra.run.dir={run} is in use by {holder}, which holds {run / '.lock'}"]
+    assert resumed.returncode == new.returncode == 2
+    # the first run's files: its own Hydra files, whole rows to its checkpoint, no lock
+    assert first.returncode == 130, first_err[-2000:]
+    assert snapshot(run / ".hydra") == hydra_files and not (run / "resumed").exists()
+    iteration = ckpt.load(run / "checkpoints" / ckpt.LAST)["iteration"]
+    rows = (run / "metrics.csv").read_text().splitlines()[1:]
+    assert [int(r.split(",")[0]) for r in rows] == list(range(1, iteration + 1))
+    assert not (run / ".lock").exists()
