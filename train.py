@@ -39,9 +39,10 @@ register_configs()
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> dict:
     hydra_job_started()
-    run_dir = HydraConfig.get().runtime.output_dir  # a resumed run's: <run>/resumed/<time>
+    hydra_cfg = HydraConfig.get()
+    run_dir = hydra_cfg.runtime.output_dir  # a resumed run's: <run>/resumed/<time>
     try:
-        return train(cfg, run_dir=run_dir)
+        return train(cfg, run_dir=run_dir, overrides=list(hydra_cfg.overrides.task))
     except (ConfigError, CheckpointError, RunDirError) as err:
         logging.shutdown()  # a failed start leaves no directory of its own behind
         remove_if_fresh(run_dir)

@@ -1,6 +1,6 @@
 """``train.py`` and run directories on the command line: a new run never writes into
-another run's directory, and one writer at a time (the in-process cases are in
-``tests/training/test_run_dir.py``)."""
+another run's directory, one writer at a time, and ``resume=`` (the in-process cases
+are in ``tests/training/test_run_dir.py``)."""
 
 from __future__ import annotations
 
@@ -136,3 +136,30 @@ def test_a_second_writer_fails_at_once_naming_the_first_and_leaves_its_files(tmp
     rows = (run / "metrics.csv").read_text().splitlines()[1:]
     assert [int(r.split(",")[0]) for r in rows] == list(range(1, iteration + 1))
     assert not (run / ".lock").exists()
+
+
+# ------------------------------------------------------------------------- resume
+def test_a_resume_that_asks_for_another_task_is_one_error_line_and_changes_nothing(
+        finished_run):
+    before = snapshot(finished_run)
+    done = run_train(f"resume={finished_run}", "env=thermal")
+    assert done.returncode == 2
+    assert error_lines(done) == [
+        "error: the run to resume is a trp run; env=thermal asks for another task (a "
+        "resumed run keeps its own: leave env= out, or start a new run without resume=)"]
+    assert snapshot(finished_run) == before  # not even a resumed/<time> folder
+
+
+@pytest.mark.parametrize("given,ignored", [
+    ((), None),
+    (("agent.epochs=3", "seed=0", "env=trp"), "agent.epochs=3"),
+], ids=["nothing given", "one key differs"])
+def test_a_resume_names_only_the_keys_given_that_it_ignores(finished_run, given,
+                                                           ignored):
+    done = run_train(f"resume={finished_run}", *given)
+    assert done.returncode == 0, done.stderr[-2000:]
+    warned = [line.split(" - ", 1)[1] for line in (done.stdout + done.stderr).splitlines()
+              if "ignoring" in line]
+    expected = ([] if ignored is None
+                else [f"resume: the run's own config is used; ignoring {ignored}"])
+    assert warned == expected

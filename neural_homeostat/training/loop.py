@@ -26,7 +26,7 @@ import logging
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import torch
 from omegaconf import DictConfig
@@ -55,7 +55,8 @@ SUMMARY_FILE = "summary.json"
 """The final evaluation, at the root of the run directory."""
 
 
-def train(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
+def train(cfg: DictConfig, run_dir: str | Path | None = None,
+          overrides: Sequence[str] = ()) -> dict[str, Any]:
     """Runs one training run, or continues one (``cfg.resume``); returns the summary.
 
     The run holds its directory's lock throughout (:mod:`~neural_homeostat.training.
@@ -65,6 +66,8 @@ def train(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     Args:
       cfg: the composed config (``conf/config.yaml``).
       run_dir: where a new run writes (a resumed run writes in its own directory).
+      overrides: the command line's overrides (Hydra's ``overrides.task``); a resumed
+        run names those it ignores, and refuses another task.
 
     Raises:
       ConfigError: a value the run cannot use.
@@ -74,7 +77,7 @@ def train(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     """
     run_dir = run_directory(cfg, run_dir)
     with locked(run_dir):
-        cfg, state = open_run(cfg, run_dir)
+        cfg, state = open_run(cfg, run_dir, overrides)
         return _run(cfg, run_dir, state)
 
 

@@ -15,7 +15,7 @@ import logging
 import math
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -124,12 +124,29 @@ def flat(tree: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix[:-1]: tree}
 
 
-def resumed_config(cfg: DictConfig, stored: dict[str, Any]) -> DictConfig:
+def given_keys(overrides: Sequence[str]) -> list[tuple[str, str]]:
+    """``(key, text)`` of each command-line override (Hydra's ``overrides.task``):
+    ``agent.epochs=3`` gives ``("agent.epochs", "agent.epochs=3")``, a group choice
+    ``env=thermal`` gives ``("env", "env=thermal")``."""
+    out = []
+    for text in overrides:
+        name = text.partition("=")[0].lstrip("~+").split("@")[0].replace("/", ".")
+        out.append((name, text))
+    return out
+
+
+def resumed_config(cfg: DictConfig, stored: dict[str, Any],
+                   overrides: Sequence[str] = ()) -> DictConfig:
     """The stored config of the run being resumed, with the runtime keys of ``cfg``.
 
     A key the stored config lacks (one added to the schema since) takes its value from
-    ``cfg``; a warning lists the keys whose command-line value differs from the stored
-    one (and is ignored).
+    ``cfg``. ``overrides`` are the keys the command line gave (Hydra's
+    ``overrides.task``): another task than the stored one is an error; a warning
+    lists the others whose value differs from the stored one (they are ignored).
+
+    Raises:
+      CheckpointError: the stored config does not fit this version.
+      ConfigError: ``overrides`` ask for another task.
     """
     env_name = stored.get("env", {}).get("name")
     if env_name not in ENV_SCHEMAS:
@@ -142,17 +159,38 @@ def resumed_config(cfg: DictConfig, stored: dict[str, Any]) -> DictConfig:
     except Exception as err:  # OmegaConf's errors for a key or type that changed
         raise ckpt.CheckpointError(f"the checkpoint's config does not fit this version "
                                    f"({str(err).splitlines()[0]})") from None
-    given = flat(container(cfg))
-    kept = flat(container(stored_cfg))
-    ignored = sorted(k for k in given.keys() | kept.keys()
-                     if k.split(".")[0] not in RUNTIME_KEYS
-                     and str(given.get(k)) != str(kept.get(k)))
+    ignored = []
+    for key, text in given_keys(overrides):
+        if key.split(".")[0] in RUNTIME_KEYS:
+            continue
+        asked_task = str(OmegaConf.select(cfg, "env.name"))
+        if key in ("env", "env.name") and asked_task != env_name:
+            raise ConfigError(f"the run to resume is a {env_name} run; {text} asks for "
+                              f"another task (a resumed run keeps its own: leave "
+                              f"{key}= out, or start a new run without resume=)")
+        if _value(cfg, key) is None or _value(cfg, key) != _value(stored_cfg, key):
+            ignored.append(text)
     if ignored:
         log.warning("resume: the run's own config is used; ignoring %s",
-                    ", ".join(f"{k}={given.get(k)}" for k in ignored))
+                    ", ".join(ignored))
     for key in RUNTIME_KEYS:
         stored_cfg[key] = cfg[key]
     return stored_cfg
+
+
+def _value(cfg: DictConfig, key: str) -> str | None:
+    """What a command-line ``key`` set, as text, to compare with the stored run: a
+    value, or for a group choice (``reward=homeo``) the option's name and schema;
+    None if ``cfg`` has no such key (``experiment``, an overlay and no key)."""
+    node = OmegaConf.select(cfg, key, default=_ABSENT)
+    if node is _ABSENT:
+        return None
+    if isinstance(node, DictConfig):
+        return f"{OmegaConf.get_type(node).__name__}:{node.get('name', '')}"
+    return str(node)
+
+
+_ABSENT = object()
 
 
 def run_directory(cfg: DictConfig, run_dir: str | Path | None) -> Path:
@@ -164,7 +202,7 @@ def run_directory(cfg: DictConfig, run_dir: str | Path | None) -> Path:
     return Path(run_dir)
 
 
-def open_run(cfg: DictConfig, run_dir: Path
+def open_run(cfg: DictConfig, run_dir: Path, overrides: Sequence[str] = ()
              ) -> tuple[DictConfig, dict[str, Any] | None]:
     """The config and checkpoint of the run :func:`train` is to do in ``run_dir``
     (:func:`run_directory`), whose lock the caller holds: a new run (checkpoint None;
@@ -174,7 +212,7 @@ def open_run(cfg: DictConfig, run_dir: Path
         check_new_run(run_dir)
         return cfg, None
     state = ckpt.load(ckpt.checkpoint_dir(run_dir) / ckpt.LAST)
-    return resumed_config(cfg, state["config"]), state
+    return resumed_config(cfg, state["config"], overrides), state
 
 
 def begin(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
@@ -230,6 +268,6 @@ def report_line(row: dict[str, Any], progress: Progress, iterations: int) -> str
 
 
 __all__ = ["CONFIG_FILE", "Counters", "Progress", "RUNTIME_KEYS", "begin",
-           "checkpoint_payload", "container", "flat", "open_run", "report_line",
-           "restore", "restore_collector", "resumed_config", "run_directory", "save",
-           "summary"]
+           "checkpoint_payload", "container", "flat", "given_keys", "open_run",
+           "report_line", "restore", "restore_collector", "resumed_config",
+           "run_directory", "save", "summary"]

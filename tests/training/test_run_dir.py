@@ -1,5 +1,5 @@
-"""Run directories: the lock, and no new run into another run's files (in-process;
-train.py's own cases are in ``tests/test_resume_cli.py``)."""
+"""Run directories: the lock, no new run into another run's files, and resume's own
+config (in-process; train.py's own cases are in ``tests/test_resume_cli.py``)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ import pytest
 from neural_homeostat.training import ConfigError, RunDirError, train
 from neural_homeostat.training import config as config_module
 from neural_homeostat.training import run_dir as rd
+from neural_homeostat.training.run_state import container, resumed_config
 
 FORK = multiprocessing.get_context("fork")  # a second process that needs no imports
 
@@ -189,3 +190,41 @@ def test_hydras_default_directory_gets_a_suffix_when_it_exists(tmp_path, resume)
     assert got == f"{taken}_1"
     (tmp_path / "runs" / "other").mkdir()
     assert config_module._run_dir(resume, fresh, "t") == got  # the same for the process
+
+
+# ---------------------------------------------------------------- resume's config
+@pytest.fixture
+def stored(compose_config):
+    """The config of a stored tiny trp run (as its checkpoint holds it)."""
+    return container(compose_config("seed=5"))
+
+
+def test_a_resume_with_no_overrides_warns_of_nothing(compose_config, stored, caplog):
+    with caplog.at_level(logging.WARNING):
+        resumed_config(compose_config("resume=/r", experiment=None), stored, ["resume=/r"])
+    assert "ignoring" not in caplog.text
+
+
+def test_a_resume_warns_only_of_the_keys_given_that_differ(compose_config, stored,
+                                                           caplog):
+    given = ["resume=/r", "agent.epochs=3", "seed=5", "reward=shaped", "progress=true"]
+    with caplog.at_level(logging.WARNING):
+        cfg = resumed_config(compose_config(*given), stored, given)
+    assert cfg.agent.epochs == 1 and cfg.progress is True
+    warned = [r.getMessage() for r in caplog.records if "ignoring" in r.getMessage()]
+    assert warned == ["resume: the run's own config is used; ignoring agent.epochs=3"]
+
+
+@pytest.mark.parametrize("override", ["env=thermal", "env=trp3"])
+def test_a_resume_that_asks_for_another_task_is_an_error(compose_config, stored,
+                                                         override):
+    given = ["resume=/r", override]
+    with pytest.raises(ConfigError, match=f"a trp run; {override} asks for another task"):
+        resumed_config(compose_config(*given), stored, given)
+
+
+def test_a_resume_that_names_its_own_task_is_no_error(compose_config, stored, caplog):
+    given = ["resume=/r", "env=trp"]
+    with caplog.at_level(logging.WARNING):
+        assert resumed_config(compose_config(*given), stored, given).env.name == "trp"
+    assert "ignoring" not in caplog.text
