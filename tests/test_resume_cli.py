@@ -5,7 +5,9 @@ are in ``tests/training/test_run_dir.py``)."""
 from __future__ import annotations
 
 import hashlib
+import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -163,3 +165,16 @@ def test_a_resume_names_only_the_keys_given_that_it_ignores(finished_run, given,
     expected = ([] if ignored is None
                 else [f"resume: the run's own config is used; ignoring {ignored}"])
     assert warned == expected
+
+
+def test_a_completed_run_killed_before_its_summary_writes_it_on_resume(finished_run,
+                                                                       tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(finished_run, run)
+    (run / "summary.json").unlink()
+    metrics = (run / "metrics.csv").read_text()
+    done = run_train(f"resume={run}")
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (json.loads((run / "summary.json").read_text())
+            == json.loads((finished_run / "summary.json").read_text()))
+    assert (run / "metrics.csv").read_text() == metrics

@@ -10,6 +10,7 @@ always writes ``<run>/torchrl/scalars/<prefix>/<name>.csv`` too; TensorBoard eve
 from __future__ import annotations
 
 import csv
+import io
 import logging
 import math
 import os
@@ -20,6 +21,7 @@ from typing import Any, Mapping, Sequence
 from torchrl.record.loggers import CSVLogger, Logger
 
 from neural_homeostat.training.config import ConfigError
+from neural_homeostat.training.run_dir import write_text_atomic
 
 log = logging.getLogger(__name__)
 
@@ -41,25 +43,39 @@ class MetricsCSV:
       path: the file.
       columns: every column, in order.
       resume_from: on a resumed run, the last iteration its checkpoint holds: rows of
-        later iterations (logged after that checkpoint, then lost) are dropped.
+        later iterations (logged after that checkpoint, then lost) are dropped, and so
+        is a row a kill cut short. The kept rows are rewritten atomically, so a resumed
+        run killed at that moment loses none.
     """
 
     def __init__(self, path: str | os.PathLike, columns: Sequence[str],
                  resume_from: int | None = None) -> None:
         self.path = Path(path)
         self.columns = tuple(columns)
-        rows: list[dict[str, str]] = []
         if resume_from is not None and self.path.is_file():
-            with open(self.path, newline="") as f:
-                reader = csv.DictReader(f)
-                if tuple(reader.fieldnames or ()) != self.columns:
-                    raise ConfigError(f"{self.path} has other columns than this run logs")
-                rows = [r for r in reader if int(r["iteration"]) <= resume_from]
+            write_text_atomic(self.path, self._kept(resume_from))
+            self._file = open(self.path, "a", newline="")
+            self._writer = csv.DictWriter(self._file, fieldnames=self.columns)
+            return
         self._file = open(self.path, "w", newline="")
         self._writer = csv.DictWriter(self._file, fieldnames=self.columns)
         self._writer.writeheader()
-        self._writer.writerows(rows)
         self._file.flush()
+
+    def _kept(self, resume_from: int) -> str:
+        """The file's text up to iteration ``resume_from``: whole rows only."""
+        with open(self.path, newline="") as f:
+            reader = csv.DictReader(f)
+            if tuple(reader.fieldnames or ()) != self.columns:
+                raise ConfigError(f"{self.path} has other columns than this run logs")
+            rows = [r for r in reader
+                    if None not in r and None not in r.values()
+                    and r["iteration"].isdigit() and int(r["iteration"]) <= resume_from]
+        out = io.StringIO()
+        writer = csv.DictWriter(out, fieldnames=self.columns)
+        writer.writeheader()
+        writer.writerows(rows)
+        return out.getvalue()
 
     def write(self, row: Mapping[str, Any]) -> None:
         unknown = set(row) - set(self.columns)

@@ -30,6 +30,7 @@ from typing import Any, Sequence
 
 import torch
 from omegaconf import DictConfig
+from torchrl.envs import EnvBase
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
@@ -39,7 +40,7 @@ from neural_homeostat.training.evaluate import EvalResult, evaluate, nan_metrics
 from neural_homeostat.training.loggers import RunLogger, make_loggers
 from neural_homeostat.training.metrics import (batch_episodes, batch_metrics, columns,
                                                eval_keys)
-from neural_homeostat.training.run_dir import locked
+from neural_homeostat.training.run_dir import locked, write_text_atomic
 from neural_homeostat.training.run_state import (CONFIG_FILE, Progress, begin, container,
                                                  flat, open_run, report_line,
                                                  restore_collector, run_directory, save,
@@ -94,8 +95,7 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[s
     learner = factories.make_learner(cfg.agent, obs_dim, action_dim, device)
     progress = begin(cfg, run_dir, state, learner)
     if progress.iteration >= cfg.iterations:
-        log.info("%s has completed all %d iterations", run_dir, cfg.iterations)
-        return json.loads((run_dir / SUMMARY_FILE).read_text())
+        return finish(cfg, run_dir, progress, learner, env_root, task, device)
     start = progress.iteration
     seeds = {"seed": int(cfg.seed), "env_root": int(env_root),
              "train_env": derive_seed(env_root, Stream.TRAIN_ENV, start)}
@@ -114,8 +114,7 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[s
         collector.set_seed(seeds["train_env"])
         collector.reset()
         restore_collector(collector, state, cfg)
-    eval_env = factories.env_maker(cfg, evaluation=True)(
-        cfg.eval.episodes, derive_seed(env_root, Stream.EVAL_ENV), cfg.eval.max_steps)
+    eval_env = make_eval_env(cfg, env_root)
 
     show = bool(cfg.progress) and sys.stderr.isatty()
     bar = tqdm(total=cfg.iterations, initial=start, disable=not show, unit="it",
@@ -149,8 +148,42 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[s
             eval_env.close(raise_if_closed=False)
 
     out = summary(cfg, task.name, progress, result)
-    (run_dir / SUMMARY_FILE).write_text(json.dumps(out, indent=2))
+    write_text_atomic(run_dir / SUMMARY_FILE, json.dumps(out, indent=2))
     return out
+
+
+def finish(cfg: DictConfig, run_dir: Path, progress: Progress,
+           learner: factories.Learner, env_root: int, task: Any,
+           device: torch.device) -> dict[str, Any]:
+    """A run whose checkpoint holds all its iterations: its ``summary.json``; or, when
+    the run was killed after its last checkpoint and before writing that file, the
+    final evaluation again (seeded as it was, from (seed, iteration)) and the summary
+    it gives, the same as the lost one."""
+    path = run_dir / SUMMARY_FILE
+    try:
+        out = json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        log.info("%s has completed all %d iterations but has no %s: evaluating its "
+                 "last checkpoint", run_dir, cfg.iterations, SUMMARY_FILE)
+    else:
+        log.info("%s has completed all %d iterations", run_dir, cfg.iterations)
+        return out
+    eval_env = make_eval_env(cfg, env_root)
+    try:
+        result = test_runs(progress.iteration, cfg, eval_env, learner, env_root, task,
+                           device)
+    finally:
+        eval_env.close(raise_if_closed=False)
+    out = summary(cfg, task.name, progress, result)
+    write_text_atomic(path, json.dumps(out, indent=2))
+    return out
+
+
+def make_eval_env(cfg: DictConfig, env_root: int) -> EnvBase:
+    """The evaluation environments (``cfg.eval.episodes`` of them), seeded once; each
+    evaluation reseeds them (:func:`test_runs`)."""
+    return factories.env_maker(cfg, evaluation=True)(
+        cfg.eval.episodes, derive_seed(env_root, Stream.EVAL_ENV), cfg.eval.max_steps)
 
 
 def test_runs(done: int, cfg: DictConfig, eval_env, learner: factories.Learner,
@@ -198,5 +231,5 @@ def iterate(k: int, cfg: DictConfig, collector, learner: factories.Learner,
     }
 
 
-__all__ = ["CONFIG_FILE", "SUMMARY_FILE", "TrainingInterrupted", "iterate", "test_runs",
-           "train"]
+__all__ = ["CONFIG_FILE", "SUMMARY_FILE", "TrainingInterrupted", "finish", "iterate",
+           "make_eval_env", "test_runs", "train"]

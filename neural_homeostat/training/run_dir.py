@@ -13,6 +13,9 @@
   (``kill -9``, a power cut) is taken over with a warning when that process is gone
   from this host; one that names another host, or a process of this host that still
   runs, is never taken over: the error says to remove it if no run uses the directory.
+- Files a run rewrites as a whole (``summary.json``, ``metrics.csv`` on resume) are
+  written to a temporary file and renamed (:func:`write_text_atomic`), so a kill leaves
+  the old file or the new one, never half of one.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import fcntl
 import logging
 import os
 import socket
+import uuid
 from pathlib import Path
 from typing import Iterator, Sequence
 
@@ -349,5 +353,40 @@ def unused_path(path: str) -> str:
     return _UNUSED[path]
 
 
+# ---------------------------------------------------------------- atomic files
+def temporary_path(path: Path) -> Path:
+    """A temporary name beside ``path`` of this writer's own (see
+    :func:`remove_temporaries`)."""
+    return path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    """Writes ``text`` to ``path`` through a temporary file and a rename."""
+    path = Path(path)
+    tmp = temporary_path(path)
+    try:
+        with open(tmp, "w", newline="") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def remove_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Removes the temporary files a killed writer left in ``folder`` (``.<name>.<pid>.
+    <hex>.tmp``, of :func:`temporary_path` and the checkpoint's save); call it only
+    while holding the run's lock, when no other writer can be mid-write. Returns them."""
+    removed = []
+    for tmp in Path(folder).glob(".*.tmp"):
+        parts = tmp.name.split(".")
+        if len(parts) >= 5 and parts[-3].isdigit():
+            tmp.unlink(missing_ok=True)
+            removed.append(tmp)
+    return removed
+
+
 __all__ = ["HOST", "Holder", "LOCK_FILE", "RunDirError", "RunLock", "check_new_run",
-           "claim_command_line", "foreign_files", "locked", "unused_path"]
+           "claim_command_line", "foreign_files", "locked", "remove_temporaries",
+           "temporary_path", "unused_path", "write_text_atomic"]

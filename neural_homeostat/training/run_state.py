@@ -23,7 +23,7 @@ from neural_homeostat.training import checkpoint as ckpt
 from neural_homeostat.training.collector import BatchCollector
 from neural_homeostat.training.config import ENV_SCHEMAS, ConfigError
 from neural_homeostat.training.factories import Learner
-from neural_homeostat.training.run_dir import check_new_run
+from neural_homeostat.training.run_dir import check_new_run, remove_temporaries
 
 log = logging.getLogger(__name__)
 
@@ -207,11 +207,14 @@ def open_run(cfg: DictConfig, run_dir: Path, overrides: Sequence[str] = ()
     """The config and checkpoint of the run :func:`train` is to do in ``run_dir``
     (:func:`run_directory`), whose lock the caller holds: a new run (checkpoint None;
     the directory must hold no other run's files), or, with ``cfg.resume``, the
-    stored run."""
+    stored run, whose killed writers' temporary files are removed."""
     if not cfg.resume:
         check_new_run(run_dir)
         return cfg, None
     state = ckpt.load(ckpt.checkpoint_dir(run_dir) / ckpt.LAST)
+    for folder in (run_dir, ckpt.checkpoint_dir(run_dir)):
+        for tmp in remove_temporaries(folder):
+            log.info("removed %s, left by a writer that was killed", tmp)
     return resumed_config(cfg, state["config"], overrides), state
 
 

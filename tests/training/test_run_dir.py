@@ -1,8 +1,10 @@
-"""Run directories: the lock, no new run into another run's files, and resume's own
-config (in-process; train.py's own cases are in ``tests/test_resume_cli.py``)."""
+"""Run directories: the lock, no new run into another run's files, resume's own
+config, and the files a kill must not damage (in-process; train.py's own cases are in
+``tests/test_resume_cli.py``)."""
 
 from __future__ import annotations
 
+import json
 import logging
 import multiprocessing
 import os
@@ -11,9 +13,11 @@ import time
 
 import pytest
 
-from neural_homeostat.training import ConfigError, RunDirError, train
+from neural_homeostat.training import (ConfigError, RunDirError, TrainingInterrupted,
+                                       train)
 from neural_homeostat.training import config as config_module
 from neural_homeostat.training import run_dir as rd
+from neural_homeostat.training.loggers import MetricsCSV
 from neural_homeostat.training.run_state import container, resumed_config
 
 FORK = multiprocessing.get_context("fork")  # a second process that needs no imports
@@ -228,3 +232,63 @@ def test_a_resume_that_names_its_own_task_is_no_error(compose_config, stored, ca
     with caplog.at_level(logging.WARNING):
         assert resumed_config(compose_config(*given), stored, given).env.name == "trp"
     assert "ignoring" not in caplog.text
+
+
+# ----------------------------------------------------------- what a kill leaves
+def test_resuming_metrics_csv_drops_a_row_a_kill_cut_short(tmp_path):
+    path = tmp_path / "metrics.csv"
+    path.write_text("iteration,frames,loss\n1,256,0.5\n2,512,0.25\n3,76")
+    csv_log = MetricsCSV(path, ("iteration", "frames", "loss"), resume_from=3)
+    csv_log.write({"iteration": 3, "frames": 768, "loss": 0.125})
+    csv_log.close()
+    assert path.read_text().splitlines() == [
+        "iteration,frames,loss", "1,256,0.5", "2,512,0.25", "3,768,0.125"]
+
+
+def test_resuming_metrics_csv_rewrites_it_through_a_temporary_file(tmp_path, monkeypatch):
+    path = tmp_path / "metrics.csv"
+    path.write_text("iteration\n1\n2\n")
+    monkeypatch.setattr(rd.os, "replace", lambda *a: (_ for _ in ()).throw(OSError("kill")))
+    with pytest.raises(OSError):
+        MetricsCSV(path, ("iteration",), resume_from=1)
+    assert path.read_text() == "iteration\n1\n2\n"  # a kill before the rename loses none
+
+
+def test_the_temporary_files_of_a_killed_writer_are_removed_and_no_others(tmp_path):
+    stale = tmp_path / ".last.pt.12345.0a1b2c3d.tmp"
+    stale.write_bytes(b"half")
+    kept = [tmp_path / ".hidden.tmp", tmp_path / "notes.tmp"]
+    for p in kept:
+        p.write_text("mine")
+    assert rd.remove_temporaries(tmp_path) == [stale]
+    assert not stale.exists() and all(p.exists() for p in kept)
+
+
+def test_a_run_killed_before_writing_its_summary_finishes_it_on_resume(compose_config,
+                                                                       tmp_path):
+    run = tmp_path / "run"
+    want = train(compose_config(), run)
+    (run / "summary.json").unlink()
+    metrics = (run / "metrics.csv").read_text()
+    got = train(compose_config(f"resume={run}"))
+    assert got == want == json.loads((run / "summary.json").read_text())
+    assert (run / "metrics.csv").read_text() == metrics
+
+
+def test_a_resume_of_a_run_killed_mid_checkpoint_removes_the_temporary_file(
+        compose_config, tmp_path, monkeypatch):
+    from neural_homeostat.training import loop
+    real = loop.linear_lr
+
+    def lr(k, *args):
+        if k == 1:
+            raise KeyboardInterrupt
+        return real(k, *args)
+    monkeypatch.setattr(loop, "linear_lr", lr)
+    with pytest.raises(TrainingInterrupted):
+        train(compose_config(), tmp_path)
+    monkeypatch.undo()
+    stale = tmp_path / "checkpoints" / ".last.pt.999999.deadbeef.tmp"
+    stale.write_bytes(b"half a checkpoint")
+    assert train(compose_config(f"resume={tmp_path}"))["iteration"] == 2
+    assert not stale.exists()
