@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from neural_homeostat.training import checkpoint as ckpt
+from neural_homeostat.training import crashtest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -178,3 +179,19 @@ def test_a_completed_run_killed_before_its_summary_writes_it_on_resume(finished_
     assert (json.loads((run / "summary.json").read_text())
             == json.loads((finished_run / "summary.json").read_text()))
     assert (run / "metrics.csv").read_text() == metrics
+
+
+# ------------------------------------------------------------------------- kill -9
+@pytest.mark.slow
+def test_a_run_killed_three_times_and_resumed_ends_as_an_uninterrupted_one(tmp_path):
+    overrides = ["experiment=tiny", "iterations=3", "env.nutrient_decay=0.03"]
+    reference = crashtest.make_reference(overrides, tmp_path, 3, timeout=300)
+    plan = [crashtest.Kill(after_line=r"iteration 1/3 ", extra_s=0.2),  # in iteration 2
+            crashtest.Kill(after_line=r"resuming ", extra_s=0.5),
+            crashtest.Kill(after_line=r"iteration 3/3 ")]  # after the last checkpoint
+    record = crashtest.crash_and_resume(tmp_path / "run", overrides,
+                                        lambda n: plan[n] if n < len(plan) else None,
+                                        3, timeout=300)
+    assert record.kills >= 2, [a.phase for a in record.attempts]
+    assert any(a.took_over_lock for a in record.attempts)  # a kill left its lock
+    assert crashtest.differences(record.run_dir, reference.run_dir) == []
