@@ -141,6 +141,30 @@ def test_a_second_writer_fails_at_once_naming_the_first_and_leaves_its_files(tmp
     assert not (run / ".lock").exists()
 
 
+def test_a_resume_a_launcher_runs_in_another_process_takes_the_lock_there(
+        tmp_path, monkeypatch):
+    # train.py must not hold the run's lock itself: joblib's worker takes it.
+    from neural_homeostat.training import TrainingInterrupted, loop, train
+    from neural_homeostat.training.timing import compose_config
+
+    real = loop.linear_lr
+
+    def lr(k, *args):
+        if k == 1:
+            raise KeyboardInterrupt
+        return real(k, *args)
+    monkeypatch.setattr(loop, "linear_lr", lr)
+    with pytest.raises(TrainingInterrupted):
+        train(compose_config("experiment=tiny"), tmp_path / "run")
+    monkeypatch.undo()
+    done = run_train("-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2",
+                     f"resume={tmp_path / 'run'}", f"hydra.sweep.dir={tmp_path / 'sweep'}")
+    assert done.returncode == 0, done.stderr[-2000:]
+    rows = (tmp_path / "run" / "metrics.csv").read_text().splitlines()[1:]
+    assert [r.split(",")[0] for r in rows] == ["1", "2"]
+    assert not (tmp_path / "run" / ".lock").exists()
+
+
 # ------------------------------------------------------------------------- resume
 def test_a_resume_that_asks_for_another_task_is_one_error_line_and_changes_nothing(
         finished_run):

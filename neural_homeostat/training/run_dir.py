@@ -306,7 +306,9 @@ def claim_command_line(argv: Sequence[str]) -> contextlib.ExitStack:
     directory first thing): checks and locks the directories a ``train.py`` command
     line names, and holds them until the returned stack is closed.
 
-    - ``resume=<run>``: the run's lock;
+    - ``resume=<run>``: the run's lock. With ``-m`` the job may run in another process
+      (a Slurm job, joblib's workers), which takes the lock itself: the run must
+      only not be locked now;
     - ``hydra.run.dir=<dir>`` (or ``hydra.sweep.dir`` with ``-m``): it must be absent
       or empty; it is made, and its lock held (a run that starts into it at the same
       moment fails on the lock).
@@ -323,7 +325,12 @@ def claim_command_line(argv: Sequence[str]) -> contextlib.ExitStack:
     resuming = resume not in (None, "", "null", "None")
     stack = contextlib.ExitStack()
     try:
-        if resuming:
+        if resuming and multirun:
+            holder = _live_holder(Path(resume))
+            if holder is not None:
+                raise RunDirError(f"{resume} is in use by {holder}, which holds "
+                                  f"{Path(resume) / LOCK_FILE}")
+        elif resuming:
             stack.enter_context(locked(resume))
         key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
         value = _override(argv, key)
