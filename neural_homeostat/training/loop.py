@@ -26,10 +26,11 @@ import logging
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import torch
 from omegaconf import DictConfig
+from torchrl.envs import EnvBase
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
@@ -39,9 +40,11 @@ from neural_homeostat.training.evaluate import EvalResult, evaluate, nan_metrics
 from neural_homeostat.training.loggers import RunLogger, make_loggers
 from neural_homeostat.training.metrics import (batch_episodes, batch_metrics, columns,
                                                eval_keys)
+from neural_homeostat.training.run_dir import locked, write_text_atomic
 from neural_homeostat.training.run_state import (CONFIG_FILE, Progress, begin, container,
                                                  flat, open_run, report_line,
-                                                 restore_collector, save, summary)
+                                                 restore_collector, run_directory, save,
+                                                 summary)
 from neural_homeostat.training.runtime import (TrainingInterrupted, interrupted,
                                                torch_threads, watch_ctrl_c)
 from neural_homeostat.training.schedule import Stream, derive_seed, linear_lr
@@ -53,19 +56,34 @@ SUMMARY_FILE = "summary.json"
 """The final evaluation, at the root of the run directory."""
 
 
-def train(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
+def train(cfg: DictConfig, run_dir: str | Path | None = None,
+          overrides: Sequence[str] = ()) -> dict[str, Any]:
     """Runs one training run, or continues one (``cfg.resume``); returns the summary.
+
+    The run holds its directory's lock throughout (:mod:`~neural_homeostat.training.
+    run_dir`): a second writer fails at once, and a new run never writes into a
+    directory that holds another run's files.
 
     Args:
       cfg: the composed config (``conf/config.yaml``).
       run_dir: where a new run writes (a resumed run writes in its own directory).
+      overrides: the command line's overrides (Hydra's ``overrides.task``); a resumed
+        run names those it ignores, and refuses another task.
 
     Raises:
       ConfigError: a value the run cannot use.
       CheckpointError: ``resume`` points at a missing or damaged checkpoint.
+      RunDirError: the directory holds another run's files, or another run writes in it.
       TrainingInterrupted: Ctrl-C; the last completed iteration is checkpointed.
     """
-    cfg, run_dir, state = open_run(cfg, run_dir)
+    run_dir = run_directory(cfg, run_dir)
+    with locked(run_dir):
+        cfg, state = open_run(cfg, run_dir, overrides)
+        return _run(cfg, run_dir, state)
+
+
+def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[str, Any]:
+    """:func:`train` once its directory is locked and its checkpoint read."""
     validate(cfg)
     device = factories.pick_device(cfg.device)
     task = task_config(cfg.env)
@@ -77,8 +95,7 @@ def train(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
     learner = factories.make_learner(cfg.agent, obs_dim, action_dim, device)
     progress = begin(cfg, run_dir, state, learner)
     if progress.iteration >= cfg.iterations:
-        log.info("%s has completed all %d iterations", run_dir, cfg.iterations)
-        return json.loads((run_dir / SUMMARY_FILE).read_text())
+        return finish(cfg, run_dir, progress, learner, env_root, task, device)
     start = progress.iteration
     seeds = {"seed": int(cfg.seed), "env_root": int(env_root),
              "train_env": derive_seed(env_root, Stream.TRAIN_ENV, start)}
@@ -97,8 +114,7 @@ def train(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
         collector.set_seed(seeds["train_env"])
         collector.reset()
         restore_collector(collector, state, cfg)
-    eval_env = factories.env_maker(cfg, evaluation=True)(
-        cfg.eval.episodes, derive_seed(env_root, Stream.EVAL_ENV), cfg.eval.max_steps)
+    eval_env = make_eval_env(cfg, env_root)
 
     show = bool(cfg.progress) and sys.stderr.isatty()
     bar = tqdm(total=cfg.iterations, initial=start, disable=not show, unit="it",
@@ -132,8 +148,42 @@ def train(cfg: DictConfig, run_dir: str | Path | None = None) -> dict[str, Any]:
             eval_env.close(raise_if_closed=False)
 
     out = summary(cfg, task.name, progress, result)
-    (run_dir / SUMMARY_FILE).write_text(json.dumps(out, indent=2))
+    write_text_atomic(run_dir / SUMMARY_FILE, json.dumps(out, indent=2))
     return out
+
+
+def finish(cfg: DictConfig, run_dir: Path, progress: Progress,
+           learner: factories.Learner, env_root: int, task: Any,
+           device: torch.device) -> dict[str, Any]:
+    """A run whose checkpoint holds all its iterations: its ``summary.json``; or, when
+    the run was killed after its last checkpoint and before writing that file, the
+    final evaluation again (seeded as it was, from (seed, iteration)) and the summary
+    it gives, the same as the lost one."""
+    path = run_dir / SUMMARY_FILE
+    try:
+        out = json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        log.info("%s has completed all %d iterations but has no %s: evaluating its "
+                 "last checkpoint", run_dir, cfg.iterations, SUMMARY_FILE)
+    else:
+        log.info("%s has completed all %d iterations", run_dir, cfg.iterations)
+        return out
+    eval_env = make_eval_env(cfg, env_root)
+    try:
+        result = test_runs(progress.iteration, cfg, eval_env, learner, env_root, task,
+                           device)
+    finally:
+        eval_env.close(raise_if_closed=False)
+    out = summary(cfg, task.name, progress, result)
+    write_text_atomic(path, json.dumps(out, indent=2))
+    return out
+
+
+def make_eval_env(cfg: DictConfig, env_root: int) -> EnvBase:
+    """The evaluation environments (``cfg.eval.episodes`` of them), seeded once; each
+    evaluation reseeds them (:func:`test_runs`)."""
+    return factories.env_maker(cfg, evaluation=True)(
+        cfg.eval.episodes, derive_seed(env_root, Stream.EVAL_ENV), cfg.eval.max_steps)
 
 
 def test_runs(done: int, cfg: DictConfig, eval_env, learner: factories.Learner,
@@ -181,5 +231,5 @@ def iterate(k: int, cfg: DictConfig, collector, learner: factories.Learner,
     }
 
 
-__all__ = ["CONFIG_FILE", "SUMMARY_FILE", "TrainingInterrupted", "iterate", "test_runs",
-           "train"]
+__all__ = ["CONFIG_FILE", "SUMMARY_FILE", "TrainingInterrupted", "finish", "iterate",
+           "make_eval_env", "test_runs", "train"]
