@@ -58,6 +58,11 @@ CASES = [
     ("experiments.random_policy", [f"out={UNWRITABLE}/random.csv"], "out="),
     ("experiments.random_policy", ["out=random.txt"], "out="),
     ("experiments.figures", [f"results={MISSING_RUN}"], MISSING_RUN),
+    # choices are checked before the run is loaded or the output folder made
+    ("experiments.clamping", [f"run={MISSING_RUN}", "exploration=bogus"], "bogus"),
+    ("experiments.trace", [f"run={MISSING_RUN}", "exploration=bogus"], "bogus"),
+    ("experiments.perturbation", [f"run={MISSING_RUN}", "exploration=bogus"], "bogus"),
+    ("experiments.evaluate", [f"run={MISSING_RUN}", "exploration=bogus"], "bogus"),
 ]
 
 

@@ -408,7 +408,7 @@ def clamping(cfg: ClampingConfig) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str]) -> None:
-    cfg = parse_args(ClampingConfig, argv)
+    cfg = common.check_options(parse_args(ClampingConfig, argv))
     common.single_thread()
     data = clamping(cfg)
     if data["protocol"] == "trp":

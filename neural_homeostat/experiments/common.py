@@ -21,6 +21,16 @@ from tqdm import tqdm
 COMMAND_FILE = "command.json"
 
 
+def check_options(cfg: Any) -> Any:
+    """Checks a command's choice options before anything is loaded or written (an
+    ``exploration`` field, where the command has one); returns ``cfg``."""
+    exploration = getattr(cfg, "exploration", None)
+    if exploration is not None:
+        from neural_homeostat.experiments.agent import exploration_type
+        exploration_type(exploration)
+    return cfg
+
+
 def prepare_out(out: str | Path) -> Path:
     """Creates the output folder (and its parents); returns it."""
     path = Path(out)

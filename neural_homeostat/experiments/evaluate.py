@@ -117,7 +117,7 @@ def evaluate_agent(cfg: EvaluateConfig) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str]) -> None:
-    cfg = parse_args(EvaluateConfig, argv)
+    cfg = common.check_options(parse_args(EvaluateConfig, argv))
     common.single_thread()
     payload = evaluate_agent(cfg)
     data = results.load_eval(cfg.out)

@@ -107,7 +107,7 @@ def perturbation(cfg: PerturbationConfig) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str]) -> None:
-    cfg = parse_args(PerturbationConfig, argv)
+    cfg = common.check_options(parse_args(PerturbationConfig, argv))
     common.single_thread()
     data = perturbation(cfg)
     print(results.perturbation_summary(data).to_string(index=False, float_format=lambda v: f"{v:.4g}"))

@@ -96,7 +96,7 @@ def run_trace(cfg: TraceConfig) -> dict[str, Any]:
 
 
 def main(argv: Sequence[str]) -> None:
-    cfg = parse_args(TraceConfig, argv)
+    cfg = common.check_options(parse_args(TraceConfig, argv))
     common.single_thread()
     data = run_trace(cfg)
     meals = data["meals"]["kind"].value_counts().to_dict()
