@@ -142,18 +142,12 @@ def test_a_second_writer_fails_at_once_naming_the_first_and_leaves_its_files(tmp
 
 
 def test_a_resume_a_launcher_runs_in_another_process_takes_the_lock_there(
-        tmp_path, monkeypatch):
+        tmp_path, monkeypatch, interrupt_at):
     # train.py must not hold the run's lock itself: joblib's worker takes it.
-    from neural_homeostat.training import TrainingInterrupted, loop, train
+    from neural_homeostat.training import TrainingInterrupted, train
     from neural_homeostat.training.timing import compose_config
 
-    real = loop.linear_lr
-
-    def lr(k, *args):
-        if k == 1:
-            raise KeyboardInterrupt
-        return real(k, *args)
-    monkeypatch.setattr(loop, "linear_lr", lr)
+    interrupt_at(1)
     with pytest.raises(TrainingInterrupted):
         train(compose_config("experiment=tiny"), tmp_path / "run")
     monkeypatch.undo()

@@ -70,32 +70,26 @@ def test_a_two_run_sweep_runs_as_slurm_jobs_and_writes_its_runs(tmp_path):
     assert rewards == {"shaped", "homeo"}
 
 
-def interrupted_run(run_dir, monkeypatch) -> None:
+def interrupted_run(run_dir, monkeypatch, interrupt_at) -> None:
     """A tiny run stopped in its second iteration (as a preempted job would be), with
     the checkpoint of its first."""
     from hydra import compose, initialize_config_dir
 
     from neural_homeostat.training import TrainingInterrupted, register_configs, train
-    from neural_homeostat.training import loop
 
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose("config", overrides=["experiment=tiny"])
-    real = loop.linear_lr
-
-    def lr(k, *args):
-        if k == 1:
-            raise KeyboardInterrupt
-        return real(k, *args)
     with monkeypatch.context() as patch:
-        patch.setattr(loop, "linear_lr", lr)
+        interrupt_at(1, patch)
         with pytest.raises(TrainingInterrupted):
             train(cfg, run_dir)
 
 
-def test_a_stopped_run_continues_as_a_slurm_job_with_resume(tmp_path, monkeypatch):
+def test_a_stopped_run_continues_as_a_slurm_job_with_resume(tmp_path, monkeypatch,
+                                                            interrupt_at):
     run = tmp_path / "run"
-    interrupted_run(run, monkeypatch)
+    interrupted_run(run, monkeypatch, interrupt_at)
     assert list(pd.read_csv(run / "metrics.csv")["iteration"]) == [1]
     done = run_train("-m", "hydra/launcher=slurm", f"resume={run}",
                      f"hydra.sweep.dir={tmp_path / 'sweep'}", *LOCAL_JOB, timeout=540)

@@ -276,15 +276,8 @@ def test_a_run_killed_before_writing_its_summary_finishes_it_on_resume(compose_c
 
 
 def test_a_resume_of_a_run_killed_mid_checkpoint_removes_the_temporary_file(
-        compose_config, tmp_path, monkeypatch):
-    from neural_homeostat.training import loop
-    real = loop.linear_lr
-
-    def lr(k, *args):
-        if k == 1:
-            raise KeyboardInterrupt
-        return real(k, *args)
-    monkeypatch.setattr(loop, "linear_lr", lr)
+        compose_config, tmp_path, monkeypatch, interrupt_at):
+    interrupt_at(1)
     with pytest.raises(TrainingInterrupted):
         train(compose_config(), tmp_path)
     monkeypatch.undo()

@@ -154,13 +154,11 @@ def test_an_offline_wandb_run_holds_every_scalar_of_the_run(compose_config, tmp_
 
 
 def test_a_resumed_run_continues_its_wandb_run(compose_config, tmp_path, wandb_home,
-                                               monkeypatch):
-    from test_train_loop import interrupt_at
-
+                                               monkeypatch, interrupt_at):
     run_dir = tmp_path / "run"
     overrides = ("logger.wandb=true", "logger.wandb_offline=true")
     with monkeypatch.context() as patch:
-        interrupt_at(patch, 1)
+        interrupt_at(1, patch)
         with pytest.raises(TrainingInterrupted):
             train(compose_config(*overrides), run_dir)
     train(compose_config(f"resume={run_dir}", *overrides))

@@ -32,17 +32,6 @@ def parameters(run_dir) -> dict[str, torch.Tensor]:
     return {f"{net}.{k}": v for net in ("actor", "critic") for k, v in state[net].items()}
 
 
-def interrupt_at(monkeypatch, iteration: int) -> None:
-    """Ctrl-C at the start of ``iteration`` (0-based), as a user would press it."""
-    real = loop.linear_lr
-
-    def lr(k, *args):
-        if k == iteration:
-            raise KeyboardInterrupt
-        return real(k, *args)
-    monkeypatch.setattr(loop, "linear_lr", lr)
-
-
 @pytest.mark.parametrize("reward", sorted(PAPER_REWARDS))
 def test_a_two_iteration_run_writes_metrics_checkpoints_and_a_summary(
         compose_config, tmp_path, reward):
@@ -114,8 +103,8 @@ def test_another_seed_gives_other_metrics(compose_config, tmp_path):
 
 
 def test_ctrl_c_checkpoints_the_last_completed_iteration(compose_config, tmp_path,
-                                                         monkeypatch):
-    interrupt_at(monkeypatch, 1)
+                                                         interrupt_at):
+    interrupt_at(1)
     with pytest.raises(TrainingInterrupted, match="resume="):
         train(compose_config("iterations=3"), tmp_path)
     assert ckpt.load(tmp_path / "checkpoints" / "last.pt")["iteration"] == 1
@@ -151,13 +140,13 @@ def test_another_error_is_not_taken_for_a_ctrl_c(compose_config, tmp_path, monke
 
 @pytest.mark.parametrize("reset_each_iteration", ["true", "false"])
 def test_a_resumed_run_repeats_an_uninterrupted_one_exactly(compose_config, tmp_path,
-                                                            monkeypatch,
+                                                            monkeypatch, interrupt_at,
                                                             reset_each_iteration):
     # Fast hunger: episodes end (and restart) inside iterations and across the resume.
     overrides = ("iterations=3", f"collector.reset_each_iteration={reset_each_iteration}",
                  "env.nutrient_decay=0.03")
     train(compose_config(*overrides), tmp_path / "straight")
-    interrupt_at(monkeypatch, 2)
+    interrupt_at(2)
     with pytest.raises(TrainingInterrupted):
         train(compose_config(*overrides), tmp_path / "resumed")
     monkeypatch.undo()
@@ -168,8 +157,9 @@ def test_a_resumed_run_repeats_an_uninterrupted_one_exactly(compose_config, tmp_
                                   learned(tmp_path / "resumed"))
 
 
-def test_resuming_continues_the_iteration_count(compose_config, tmp_path, monkeypatch):
-    interrupt_at(monkeypatch, 1)
+def test_resuming_continues_the_iteration_count(compose_config, tmp_path, monkeypatch,
+                                                interrupt_at):
+    interrupt_at(1)
     with pytest.raises(TrainingInterrupted):
         train(compose_config("iterations=3"), tmp_path)
     monkeypatch.undo()
@@ -180,8 +170,9 @@ def test_resuming_continues_the_iteration_count(compose_config, tmp_path, monkey
     assert ckpt.load(tmp_path / "checkpoints" / "last.pt")["iteration"] == 3
 
 
-def test_a_resumed_run_uses_its_own_config(compose_config, tmp_path, monkeypatch):
-    interrupt_at(monkeypatch, 1)
+def test_a_resumed_run_uses_its_own_config(compose_config, tmp_path, monkeypatch,
+                                           interrupt_at):
+    interrupt_at(1)
     with pytest.raises(TrainingInterrupted):
         train(compose_config("iterations=3", "seed=5"), tmp_path)
     monkeypatch.undo()
@@ -189,10 +180,11 @@ def test_a_resumed_run_uses_its_own_config(compose_config, tmp_path, monkeypatch
     assert summary["seed"] == 5 and summary["iteration"] == 3
 
 
-def rewrite_interrupted_checkpoint(compose_config, run_dir, monkeypatch, edit) -> None:
+def rewrite_interrupted_checkpoint(compose_config, run_dir, monkeypatch, interrupt_at,
+                                   edit) -> None:
     """Interrupts a 2-iteration run after one iteration, then applies ``edit`` to its
     checkpoint (the whole payload) and saves it back."""
-    interrupt_at(monkeypatch, 1)
+    interrupt_at(1)
     with pytest.raises(TrainingInterrupted):
         train(compose_config("iterations=2"), run_dir)
     monkeypatch.undo()
@@ -203,18 +195,18 @@ def rewrite_interrupted_checkpoint(compose_config, run_dir, monkeypatch, edit) -
 
 
 def test_a_checkpoint_from_before_a_new_key_resumes_with_its_default(
-        compose_config, tmp_path, monkeypatch):
+        compose_config, tmp_path, monkeypatch, interrupt_at):
     # As if written before `threads` existed.
-    rewrite_interrupted_checkpoint(compose_config, tmp_path, monkeypatch,
+    rewrite_interrupted_checkpoint(compose_config, tmp_path, monkeypatch, interrupt_at,
                                    lambda state: state["config"].pop("threads"))
     assert train(compose_config(f"resume={tmp_path}"))["iteration"] == 2
 
 
 def test_a_checkpoint_whose_config_no_longer_fits_is_a_clear_error(
-        compose_config, tmp_path, monkeypatch):
+        compose_config, tmp_path, monkeypatch, interrupt_at):
     # A key this version does not know.
     rewrite_interrupted_checkpoint(
-        compose_config, tmp_path, monkeypatch,
+        compose_config, tmp_path, monkeypatch, interrupt_at,
         lambda state: state["config"]["agent"].__setitem__("gae_mode", "old"))
     with pytest.raises(CheckpointError, match="does not fit this version"):
         train(compose_config(f"resume={tmp_path}"))
@@ -274,8 +266,9 @@ def _cut_env_state(state):  # one slot's physics where the run has two
 @pytest.mark.parametrize("edit, error", [(_drop_env_state, None),
                                          (_cut_env_state, "environment state")])
 def test_a_checkpoint_without_a_usable_env_state(compose_config, tmp_path, monkeypatch,
-                                                 edit, error):
-    rewrite_interrupted_checkpoint(compose_config, tmp_path, monkeypatch, edit)
+                                                 interrupt_at, edit, error):
+    rewrite_interrupted_checkpoint(compose_config, tmp_path, monkeypatch, interrupt_at,
+                                   edit)
     if error is None:
         assert train(compose_config(f"resume={tmp_path}"))["iteration"] == 2
     else:
@@ -284,8 +277,8 @@ def test_a_checkpoint_without_a_usable_env_state(compose_config, tmp_path, monke
 
 
 def test_torchrls_collector_over_the_batched_env_checkpoints_and_resumes(
-        compose_config, tmp_path, monkeypatch):
-    interrupt_at(monkeypatch, 1)
+        compose_config, tmp_path, monkeypatch, interrupt_at):
+    interrupt_at(1)
     with pytest.raises(TrainingInterrupted):
         train(compose_config("iterations=2", "collector.backend=torchrl"), tmp_path)
     monkeypatch.undo()
