@@ -34,6 +34,7 @@ import torch
 TARGETS = (
     ("physics (mj_step)", "env", "_step_physics"),
     ("env observation", "env", "observation_arrays"),
+    ("env observation", "env", "_observation"),
     ("env resets", "env", "reset_slots"),
     ("env transition (rest of step_arrays)", "env", "step_arrays"),
     ("policy network", "net", "forward"),

@@ -54,7 +54,8 @@ def available_cores() -> int:
 
 def quat_yaw(quat: np.ndarray) -> np.ndarray:
     """Heading of the body x axis projected on the floor, from ``(w, x, y, z)``."""
-    q = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    # np.linalg.norm's own arithmetic, without its dispatch (called every step).
+    q = quat / np.sqrt(np.add.reduce(quat * quat, axis=-1, keepdims=True))
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     return np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
 
@@ -174,7 +175,7 @@ class BatchedHomeostatEnv(EnvBase):
         self._points = self._task.lattice
         self._data = [mujoco.MjData(self._model) for _ in range(num_envs)]
         # Views into each MjData's own buffers (they never move): no lookups per step.
-        self._views = [(d.ctrl, d.qpos, d.qvel) for d in self._data]
+        self._views = [(d.ctrl, d.qpos, d.qvel, d.warning.number) for d in self._data]
         self._world = self._task.world
         self._body = BodyState(self._task.body, num_envs)
         n_food = len(self._food_kind)
@@ -358,10 +359,13 @@ class BatchedHomeostatEnv(EnvBase):
         """The observation keys of every slot as numpy arrays (fresh, owned by the
         caller): ``observation``, ``interoception`` (float32), ``eaten``,
         ``physics_error`` and ``step_count``."""
+        return self._observation(self._body.interoception())
+
+    def _observation(self, intero: np.ndarray) -> dict[str, np.ndarray]:
+        """:meth:`observation_arrays` given the body's current interoception."""
         qpos, qvel = self._qpos, self._qvel
         extero = exteroception(self._world, qpos[:, :2], quat_yaw(qpos[:, 3:7]),
                                self._food_xy)
-        intero = self._body.interoception()
         obs = self._layout.flatten((qpos[:, 2:], qvel), extero, intero)
         return {
             specs.OBSERVATION: obs,
@@ -377,13 +381,12 @@ class BatchedHomeostatEnv(EnvBase):
         threads: every slot owns its ``MjData`` and its rows of the arrays)."""
         model, substeps = self._model, self._cfg.physics.substeps
         for i in range(lo, hi):
-            d, (ctrl, qpos, qvel) = self._data[i], self._views[i]
+            d, (ctrl, qpos, qvel, warnings) = self._data[i], self._views[i]
             ctrl[:] = motors[i]
             mujoco.mj_step(model, d, substeps)
             self._qpos[i] = qpos
             self._qvel[i] = qvel
-            w = d.warning
-            if w[_BADQACC].number or w[_BADQVEL].number or w[_BADQPOS].number:
+            if warnings[_BADQACC] or warnings[_BADQVEL] or warnings[_BADQPOS]:
                 diverged[i] = True
 
     def _step_physics(self, action: np.ndarray) -> np.ndarray:
@@ -434,15 +437,18 @@ class BatchedHomeostatEnv(EnvBase):
         step = homeostatic_step(self._world, self._body.definition, self._body.arrays,
                                 self._food_xy, physics, action, self.reward_config,
                                 self._respawn)
+        # The env is an nn.Module, whose attribute assignment is slow: the per-step
+        # arrays are updated in place.
         self._body.arrays = step.state
-        self._food_xy = step.food_xy
+        if step.food_xy is not self._food_xy:
+            self._food_xy[...] = step.food_xy
         died, reward = step.died, step.reward
-        self._steps += 1
-        self._last_eaten = step.eaten
-        self._physics_error = diverged
+        np.add(self._steps, 1, out=self._steps)
+        self._last_eaten[...] = step.eaten
+        self._physics_error[...] = diverged
         capped = (np.zeros(self.num_envs, dtype=bool) if self.max_episode_steps is None
                   else self._steps >= self.max_episode_steps)
-        out = self.observation_arrays()
+        out = self._observation(step.interoception)
         out["reward"] = reward.astype(np.float32)[:, None]
         out.update(specs.death_flags(died[:, None], capped[:, None],
                                      self.death_is_terminal))

@@ -81,8 +81,8 @@ def prepare_action(action: Any, shape: tuple[int, ...], nonfinite: str = "raise"
         raise ValueError(f"action must have shape {tuple(shape)}, "
                          f"got {tuple(action.shape)}")
     xp = array_namespace(action)
-    bad = ~xp.all(xp.isfinite(action), axis=-1)
-    if bool(xp.any(bad)):
+    bad = ~xp.isfinite(action).all(axis=-1)
+    if bool(bad.any()):
         if nonfinite == "raise":
             where = describe_nonfinite(action)
             raise ValueError(

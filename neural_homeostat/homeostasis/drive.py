@@ -21,8 +21,11 @@ def drive(x: np.ndarray, setpoint: np.ndarray | float = 0.0) -> np.ndarray:
       The drive, shape ``(...)``.
     """
     xp = array_namespace(x)
-    d = xp.asarray(x, dtype=xp.float64) - setpoint
-    return xp.sum(d * d, axis=-1)
+    d = xp.asarray(x, dtype=xp.float64)
+    # x - 0 equals x but for the sign of a zero, which the square drops: skipped.
+    if not (isinstance(setpoint, (int, float)) and setpoint == 0):
+        d = d - setpoint
+    return (d * d).sum(axis=-1)
 
 
 def is_viable(x: np.ndarray, bound: float = 1.0) -> np.ndarray:
@@ -31,4 +34,4 @@ def is_viable(x: np.ndarray, bound: float = 1.0) -> np.ndarray:
     Death is ``|x_k| > bound`` for any ``k`` (SPEC 2), so the boundary itself is alive.
     """
     xp = array_namespace(x)
-    return xp.all(xp.abs(xp.asarray(x)) <= bound, axis=-1)
+    return (abs(xp.asarray(x)) <= bound).all(axis=-1)

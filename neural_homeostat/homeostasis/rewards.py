@@ -98,8 +98,9 @@ def roll_pitch(quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Roll and pitch, in radians, of unit quaternions ``(w, x, y, z)`` on the last axis."""
     xp = array_namespace(quat)
     q = xp.asarray(quat, dtype=xp.float64)
-    norm = xp.sqrt(xp.sum(q * q, axis=-1, keepdims=True))  # np.linalg.norm's own sum
-    w, x, y, z = xp.moveaxis(q / xp.where(norm > 0, norm, 1.0), -1, 0)
+    norm = xp.sqrt((q * q).sum(axis=-1, keepdims=True))  # np.linalg.norm's own sum
+    unit = q / xp.where(norm > 0, norm, 1.0)
+    w, x, y, z = unit[..., 0], unit[..., 1], unit[..., 2], unit[..., 3]
     roll = xp.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     pitch = xp.asin(xp.clip(2.0 * (w * y - z * x), -1.0, 1.0))
     return roll, pitch
@@ -111,7 +112,7 @@ def control_cost(quat: np.ndarray, motor_action: np.ndarray, beta2: float,
     roll, pitch = roll_pitch(quat)
     xp = array_namespace(motor_action)
     u = xp.asarray(motor_action, dtype=xp.float64)
-    return -beta2 * (roll * roll + pitch * pitch) - beta3 * xp.sum(u * u, axis=-1)
+    return -beta2 * (roll * roll + pitch * pitch) - beta3 * (u * u).sum(axis=-1)
 
 
 def total_reward(config: RewardConfig, x_prev: np.ndarray, x_next: np.ndarray,

@@ -38,7 +38,7 @@ def kelvin_to_celsius(kelvin: np.ndarray | float) -> np.ndarray:
 def _sq_sum(motor_action: np.ndarray) -> np.ndarray:
     """``sum_i u_i^2`` over the last (motor) axis (numpy or torch)."""
     xp = array_namespace(motor_action)
-    return xp.sum(xp.square(xp.asarray(motor_action, dtype=xp.float64)), axis=-1)
+    return xp.square(xp.asarray(motor_action, dtype=xp.float64)).sum(axis=-1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -180,34 +180,58 @@ class HeatModel:
         return np.where(sunny, self.sun_sunny, self.sun_cloudy)
 
     # Heat flow.
+    def _held_flows(self, motor_sq_sum: np.ndarray, u_ev: np.ndarray,
+                    q_sun: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(solar, motor, evaporation) in W: the terms that do not depend on the core
+        temperature (constant over one control step's RK4 stages)."""
+        basal = self.evaporation_per_mass * self.mass
+        solar = self.absorptivity * self.projected_fraction * self.skin_area * q_sun
+        motor = self.motor_heat * motor_sq_sum
+        evaporation = (self.evaporation_slope * (self.evaporation_max - basal)
+                       * (u_ev + 1.0) + basal)
+        return solar, motor, evaporation
+
+    def _exchange(self, air_celsius: Optional[np.ndarray],
+                  ground_celsius: Optional[np.ndarray], like: np.ndarray
+                  ) -> tuple:
+        """The coefficients of the temperature-dependent terms, for :meth:`_exchanges`
+        (the air and ground temperatures in kelvin, their fourth powers, and each
+        term's constant factor, multiplied out in the order the formulas write them)."""
+        xp = array_namespace(like)
+        area = self.skin_area
+        air = (self.air_celsius if air_celsius is None
+               else asarray(xp, air_celsius, dtype=xp.float64, like=like))
+        ground = (self.ground_celsius if ground_celsius is None
+                  else asarray(xp, ground_celsius, dtype=xp.float64, like=like))
+        air_k, ground_k = air + CELSIUS_TO_KELVIN, ground + CELSIUS_TO_KELVIN
+        return (air_k, ground_k, air_k ** 4, ground_k ** 4,
+                self.convection_coefficient * self.air_fraction * area,
+                STEFAN_BOLTZMANN * area,
+                self.ground_emissivity * self.down_fraction,
+                self.skin_emissivity * self.up_fraction,
+                self.contact_fraction * area * self.conductivity,
+                0.5 * self.contact_layer)
+
+    @staticmethod
+    def _exchanges(tau_k: np.ndarray, exchange: tuple
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(convection, longwave, conduction) in W at core temperature ``tau_k``."""
+        air_k, ground_k, air4, ground4, conv, sigma_area, down, up, cond, half = exchange
+        tau4 = tau_k ** 4
+        return (conv * (air_k - tau_k),
+                sigma_area * (down * (ground4 - tau4) + up * (air4 - tau4)),
+                cond * (ground_k - tau_k) / half)
+
     def _flows(self, tau_k: np.ndarray, motor_sq_sum: np.ndarray, u_ev: np.ndarray,
                q_sun: np.ndarray, air_celsius: Optional[np.ndarray],
                ground_celsius: Optional[np.ndarray]) -> dict[str, np.ndarray]:
         """The heat terms in W as the arithmetic gives them (numpy or torch, shapes
         not broadcast against each other)."""
-        xp = array_namespace(tau_k)
-        area = self.skin_area
-        air = (self.air_celsius if air_celsius is None
-               else asarray(xp, air_celsius, dtype=xp.float64, like=tau_k))
-        ground = (self.ground_celsius if ground_celsius is None
-                  else asarray(xp, ground_celsius, dtype=xp.float64, like=tau_k))
-        air_k, ground_k = air + CELSIUS_TO_KELVIN, ground + CELSIUS_TO_KELVIN
-        tau4 = tau_k ** 4
-        basal = self.evaporation_per_mass * self.mass
-        terms = {
-            "solar": self.absorptivity * self.projected_fraction * area * q_sun,
-            "convection": self.convection_coefficient * self.air_fraction * area
-                          * (air_k - tau_k),
-            "longwave": STEFAN_BOLTZMANN * area * (
-                self.ground_emissivity * self.down_fraction * (ground_k ** 4 - tau4)
-                + self.skin_emissivity * self.up_fraction * (air_k ** 4 - tau4)),
-            "conduction": self.contact_fraction * area * self.conductivity
-                          * (ground_k - tau_k) / (0.5 * self.contact_layer),
-            "motor": self.motor_heat * motor_sq_sum,
-            "evaporation": self.evaporation_slope * (self.evaporation_max - basal)
-                           * (u_ev + 1.0) + basal,
-        }
-        return terms
+        solar, motor, evaporation = self._held_flows(motor_sq_sum, u_ev, q_sun)
+        convection, longwave, conduction = self._exchanges(
+            tau_k, self._exchange(air_celsius, ground_celsius, tau_k))
+        return {"solar": solar, "convection": convection, "longwave": longwave,
+                "conduction": conduction, "motor": motor, "evaporation": evaporation}
 
     def _terms(self, tau_k: np.ndarray, motor_sq_sum: np.ndarray, u_ev: np.ndarray,
                q_sun: np.ndarray, air_celsius: Optional[np.ndarray],
@@ -277,10 +301,14 @@ class HeatModel:
         u_ev = asarray(xp, u_ev, dtype=xp.float64, like=tau)
         q_sun = asarray(xp, q_sun, dtype=xp.float64, like=tau)
         capacity = self.heat_capacity
+        # The held terms once per step; the rate adds the terms in _net's order.
+        solar, motor, evaporation = self._held_flows(motor_sq_sum, u_ev, q_sun)
+        exchange = self._exchange(air_celsius, ground_celsius, tau)
 
         def rate(tau: np.ndarray) -> np.ndarray:
-            return self._net(self._flows(tau, motor_sq_sum, u_ev, q_sun, air_celsius,
-                                         ground_celsius)) / capacity
+            convection, longwave, conduction = self._exchanges(tau, exchange)
+            return (solar + convection + longwave + conduction + motor
+                    - evaporation) / capacity
 
         h = dt / substeps
         for _ in range(substeps):

@@ -114,7 +114,7 @@ def homeostatic_step(world: World, body: Body, state: Mapping[str, Any], food_xy
     eaten = foraging.eaten_mask(physics.walker_xy, food_xy, world.eat_radius)
     eaten &= ~physics.diverged[:, None]  # eaten_mask's own array
     onehot = asarray(xp, world.kind_onehot, like=food_xy)
-    per_kind = xp.sum(eaten[:, :, None] & onehot[None], axis=1)
+    per_kind = (eaten[:, :, None] & onehot[None]).sum(axis=1)
     new_state = body.step(state, action, per_kind)
     if respawn is not None:
         food_xy = respawn(food_xy, eaten, physics.walker_xy)

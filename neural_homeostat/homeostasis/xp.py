@@ -67,8 +67,10 @@ def is_tensor(x: Any) -> bool:
 
 def array_namespace(*arrays: Any) -> Any:
     """numpy, or the torch shim when any of ``arrays`` is a torch tensor."""
-    if any(is_tensor(a) for a in arrays):
-        return _torch_namespace()
+    # Called several times per step on tiny batches: numpy arrays skip the test.
+    for a in arrays:
+        if type(a) is not np.ndarray and is_tensor(a):
+            return _torch_namespace()
     return np
 
 
