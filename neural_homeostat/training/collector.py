@@ -194,10 +194,15 @@ class BatchCollector:
         return ids
 
     # -------------------------------------------------------------- the loop
-    @torch.no_grad()
     def _act(self, obs: np.ndarray) -> tuple[torch.Tensor, ...]:
-        """(policy action in its own space, env action as numpy, alpha, beta, log-prob)."""
-        o = torch.as_tensor(obs).to(self.policy_device)
+        """(policy action in its own space, env action as numpy, alpha, beta, log-prob).
+        Called under ``torch.no_grad`` (:meth:`next`)."""
+        if self._on_device:
+            o = torch.as_tensor(obs).to(self.policy_device)
+        else:  # a numpy array: its tensor view, moved only if the policy lives elsewhere
+            o = torch.from_numpy(obs)
+            if self.policy_device.type != "cpu":
+                o = o.to(self.policy_device)
         params = self._forward(o)
         if self._fused_beta:
             action, log_prob = self._sample_with_log_prob(*params)
@@ -245,7 +250,8 @@ class BatchCollector:
     def next(self) -> TensorDict:
         """Collects one batch (``frames_per_batch`` steps)."""
         root_buf, next_buf = self._allocate()
-        self._collect(root_buf, next_buf)
+        with torch.no_grad():
+            self._collect(root_buf, next_buf)
         traj = root_buf.pop("traj_ids")
         batch = TensorDict(root_buf, batch_size=[self.num_envs, self.steps_per_batch],
                            device=None)
