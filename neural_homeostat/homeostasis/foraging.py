@@ -158,8 +158,12 @@ def range_sensor(walker_xy: np.ndarray, yaw: np.ndarray, food_xy: np.ndarray,
         return xp.zeros((batch, n_kinds * n_bins), dtype=xp.float32)
     kind = asarray(xp, food_kind, dtype=xp.int64, like=walker_xy)
     flat = kind[None, :] * n_bins + bins  # (B, n_food): each ball's bin
-    slots = asarray(xp, np.arange(n_kinds * n_bins), like=walker_xy)
     # A bin reads its nearest ball's value (the largest); the values are >= 0, so an
-    # empty bin reads 0.
+    # empty bin reads 0. (The maximum picks a value, so both spellings agree exactly.)
+    if xp is np:  # a scatter: a fifth of the cost of the dense form on small batches
+        out = np.zeros((batch, n_kinds * n_bins))
+        np.maximum.at(out, (np.arange(batch)[:, None], flat), value)
+        return out.astype(np.float32)
+    slots = asarray(xp, np.arange(n_kinds * n_bins), like=walker_xy)
     out = xp.max(xp.where(flat[:, :, None] == slots, value[:, :, None], 0.0), axis=1)
     return xp.astype(out, xp.float32)
