@@ -14,7 +14,7 @@ spatial temperature field can be passed per call (``air_celsius``, ``ground_cels
 from __future__ import annotations
 
 import dataclasses
-from typing import Optional
+from typing import Any, NamedTuple, Optional
 
 import numpy as np
 
@@ -39,6 +39,24 @@ def _sq_sum(motor_action: np.ndarray) -> np.ndarray:
     """``sum_i u_i^2`` over the last (motor) axis (numpy or torch)."""
     xp = array_namespace(motor_action)
     return xp.square(xp.asarray(motor_action, dtype=xp.float64)).sum(axis=-1)
+
+
+class _Exchange(NamedTuple):
+    """What the temperature-dependent heat terms need besides the core temperature:
+    the air and ground temperatures in kelvin, their fourth powers, and each term's
+    constant factor, multiplied out in the order the formulas write them (so that
+    the terms are the same bits as written in one expression)."""
+
+    air_k: Any
+    ground_k: Any
+    air_k4: Any
+    ground_k4: Any
+    convection: float
+    longwave: float
+    ground_longwave: float
+    air_longwave: float
+    conduction: float
+    conduction_length: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,11 +210,8 @@ class HeatModel:
         return solar, motor, evaporation
 
     def _exchange(self, air_celsius: Optional[np.ndarray],
-                  ground_celsius: Optional[np.ndarray], like: np.ndarray
-                  ) -> tuple:
-        """The coefficients of the temperature-dependent terms, for :meth:`_exchanges`
-        (the air and ground temperatures in kelvin, their fourth powers, and each
-        term's constant factor, multiplied out in the order the formulas write them)."""
+                  ground_celsius: Optional[np.ndarray], like: np.ndarray) -> _Exchange:
+        """The coefficients of the temperature-dependent terms, for :meth:`_exchanges`."""
         xp = array_namespace(like)
         area = self.skin_area
         air = (self.air_celsius if air_celsius is None
@@ -204,23 +219,24 @@ class HeatModel:
         ground = (self.ground_celsius if ground_celsius is None
                   else asarray(xp, ground_celsius, dtype=xp.float64, like=like))
         air_k, ground_k = air + CELSIUS_TO_KELVIN, ground + CELSIUS_TO_KELVIN
-        return (air_k, ground_k, air_k ** 4, ground_k ** 4,
-                self.convection_coefficient * self.air_fraction * area,
-                STEFAN_BOLTZMANN * area,
-                self.ground_emissivity * self.down_fraction,
-                self.skin_emissivity * self.up_fraction,
-                self.contact_fraction * area * self.conductivity,
-                0.5 * self.contact_layer)
+        return _Exchange(
+            air_k=air_k, ground_k=ground_k, air_k4=air_k ** 4, ground_k4=ground_k ** 4,
+            convection=self.convection_coefficient * self.air_fraction * area,
+            longwave=STEFAN_BOLTZMANN * area,
+            ground_longwave=self.ground_emissivity * self.down_fraction,
+            air_longwave=self.skin_emissivity * self.up_fraction,
+            conduction=self.contact_fraction * area * self.conductivity,
+            conduction_length=0.5 * self.contact_layer)
 
     @staticmethod
-    def _exchanges(tau_k: np.ndarray, exchange: tuple
+    def _exchanges(tau_k: np.ndarray, c: _Exchange
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(convection, longwave, conduction) in W at core temperature ``tau_k``."""
-        air_k, ground_k, air4, ground4, conv, sigma_area, down, up, cond, half = exchange
         tau4 = tau_k ** 4
-        return (conv * (air_k - tau_k),
-                sigma_area * (down * (ground4 - tau4) + up * (air4 - tau4)),
-                cond * (ground_k - tau_k) / half)
+        return (c.convection * (c.air_k - tau_k),
+                c.longwave * (c.ground_longwave * (c.ground_k4 - tau4)
+                              + c.air_longwave * (c.air_k4 - tau4)),
+                c.conduction * (c.ground_k - tau_k) / c.conduction_length)
 
     def _flows(self, tau_k: np.ndarray, motor_sq_sum: np.ndarray, u_ev: np.ndarray,
                q_sun: np.ndarray, air_celsius: Optional[np.ndarray],
