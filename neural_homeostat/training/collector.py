@@ -196,7 +196,7 @@ class BatchCollector:
     # -------------------------------------------------------------- the loop
     def _act(self, obs: np.ndarray) -> tuple[torch.Tensor, ...]:
         """(policy action in its own space, env action as numpy, alpha, beta, log-prob).
-        Called under ``torch.no_grad`` (:meth:`next`)."""
+        Called without autograd (:meth:`next`)."""
         if self._on_device:
             o = torch.as_tensor(obs).to(self.policy_device)
         else:  # a numpy array: its tensor view, moved only if the policy lives elsewhere
@@ -250,7 +250,10 @@ class BatchCollector:
     def next(self) -> TensorDict:
         """Collects one batch (``frames_per_batch`` steps)."""
         root_buf, next_buf = self._allocate()
-        with torch.no_grad():
+        # Inference mode skips autograd's bookkeeping per operation (the same kernels,
+        # so the same values). Not for an env that keeps tensors of its own: those it
+        # made here could not be updated in place outside inference mode.
+        with torch.no_grad() if self._on_device else torch.inference_mode():
             self._collect(root_buf, next_buf)
         traj = root_buf.pop("traj_ids")
         batch = TensorDict(root_buf, batch_size=[self.num_envs, self.steps_per_batch],
