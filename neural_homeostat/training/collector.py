@@ -216,9 +216,11 @@ class BatchCollector:
             else:
                 action = dist.mode
             log_prob = dist.log_prob(action)
-        env_action = to_env_action(action) if self._unit_actions else action
-        if not self._on_device:
-            env_action = env_action.cpu().numpy()
+        # For a numpy env, 2a - 1 in numpy: the same float32 operations as in torch,
+        # so the same bits, at a fraction of two torch calls' overhead.
+        env_action = action if self._on_device else action.cpu().numpy()
+        if self._unit_actions:
+            env_action = to_env_action(env_action)
         return action, env_action, *params, log_prob
 
     def _sample_with_log_prob(self, alpha: torch.Tensor, beta: torch.Tensor
