@@ -16,10 +16,11 @@ batch. Per step this thread pays per operation, not per number (10 rows are tiny
 the loop keeps operations few: the network without module dispatch
 (:meth:`~neural_homeostat.agents.models.BetaPolicyNet.direct`), the Beta's sample and
 log-prob in one call without distribution objects
-(:func:`~neural_homeostat.agents.beta.sample_with_log_prob`), and, for batches on the
-CPU, writes through numpy views of the preallocated batch. Each gives the same values
-as the general path (tests hold them to it); ``scripts/profile_step.py`` prints the
-split of one step. (Splitting the batch into groups whose physics overlaps the other
+(:func:`~neural_homeostat.agents.beta.sample_with_log_prob`), and, for a numpy env,
+``torch.inference_mode`` (no autograd bookkeeping per operation), the action mapped to
+[-1, 1] in numpy and writes through numpy views of the preallocated batch. Each gives
+the same values as the general path (tests hold them to it);
+``scripts/profile_step.py`` prints the split of one step. (Splitting the batch into groups whose physics overlaps the other
 groups' policy was measured slower than this on a 2-core machine, and it would change
 the shapes the policy's float32 kernels see, hence their rounding, so it is not
 offered.)
