@@ -233,3 +233,34 @@ def test_a_state_of_another_env_is_refused():
     large = BatchedHomeostatEnv("trp", RewardConfig.named("shaped"), num_envs=3)
     with pytest.raises(ValueError, match="does not fit this env"):
         large.load_env_state(small.env_state())
+
+
+@pytest.mark.parametrize("task", ["trp", "thermal"])
+def test_returned_arrays_are_the_callers_and_later_steps_leave_them_alone(task):
+    # The env updates its per-step arrays in place; what a step returned (and what
+    # TorchRL holds of it) must not change with the steps and resets after it.
+    overrides = BUSY[task][0]
+    env = BatchedHomeostatEnv(task, RewardConfig.named("shaped"), num_envs=3, seed=1,
+                              task_overrides=overrides, max_episode_steps=40)
+    env.reset_slots()
+    rs = np.random.RandomState(0)
+    kept, copies = [], []
+    ate = ended = False
+    for _ in range(120):
+        out = env.step_arrays(rs.uniform(-1, 1, (3, env.action_dim)))
+        kept.append(out)
+        copies.append({key: value.copy() for key, value in out.items()})
+        ate |= bool(out["eaten"].any())
+        ended |= bool(out["done"].any())
+        if out["done"].any():
+            env.reset_slots(out["done"][:, 0])
+    assert ate and ended
+    for out, copy in zip(kept, copies):
+        for key, value in copy.items():
+            assert np.array_equal(out[key], value), key
+    obs = env.observation_arrays()
+    before = {key: value.copy() for key, value in obs.items()}
+    env.step_arrays(np.zeros((3, env.action_dim)))
+    env.reset_slots()
+    for key, value in before.items():
+        assert np.array_equal(obs[key], value), key
