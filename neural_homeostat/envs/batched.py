@@ -79,7 +79,9 @@ class BodyState:
             if value.shape != current.shape:
                 raise ValueError(f"body state {name!r} has shape {value.shape}, "
                                  f"expected {current.shape}")
-        self.arrays = {name: np.array(state[name], dtype=np.float64)
+        # asarray + copy: np.array(tensor, dtype=...) warns under numpy 2 (torch's
+        # __array__ takes no copy keyword).
+        self.arrays = {name: np.asarray(state[name], dtype=np.float64).copy()
                        for name in self.arrays}
 
     def load(self, i: int, row: Mapping[str, np.ndarray]) -> None:
