@@ -120,6 +120,7 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[s
     bar = tqdm(total=cfg.iterations, initial=start, disable=not show, unit="it",
                dynamic_ncols=True, desc=f"{task.name}/{cfg.reward.name}")
     result: EvalResult | None = None
+    saved = progress.iteration  # the iteration whose checkpoint is on disk
     with watch_ctrl_c() as ctrl_c:
         try:
             with logging_redirect_tqdm():
@@ -130,8 +131,11 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[s
                         result = test_runs(done, cfg, eval_env, learner, env_root, task,
                                            device)
                         row.update(result.metrics())
-                    logger.log(row)
-                    save(run_dir, progress, learner, cfg, seeds, collector)
+                    # The row and its checkpoint go together: a Ctrl-C waits for both.
+                    with ctrl_c.held():
+                        logger.log(row)
+                        save(run_dir, progress, learner, cfg, seeds, collector)
+                        saved = progress.iteration
                     bar.set_postfix(fps=f"{row['train/fps']:.0f}",
                                     ep_len=f"{progress.recent_length:.0f}", refresh=False)
                     bar.update(1)
@@ -140,7 +144,7 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[s
         except BaseException as err:
             if not (isinstance(err, KeyboardInterrupt) or ctrl_c.is_set()):
                 raise
-            raise interrupted(run_dir, progress.iteration) from None
+            raise interrupted(run_dir, saved) from None
         finally:
             bar.close()
             logger.close()

@@ -130,6 +130,52 @@ def test_a_ctrl_c_that_a_library_turns_into_another_error_still_stops_cleanly(
     assert ckpt.load(tmp_path / "checkpoints" / "last.pt")["iteration"] == 0
 
 
+def test_a_ctrl_c_while_a_row_is_saved_waits_for_its_checkpoint(compose_config, tmp_path,
+                                                                 monkeypatch):
+    real = loop.save
+
+    def save(run_dir, progress, *args, **kwargs):
+        if progress.iteration == 1:  # after iteration 1's row, before its checkpoint
+            os.kill(os.getpid(), signal.SIGINT)
+        return real(run_dir, progress, *args, **kwargs)
+    monkeypatch.setattr(loop, "save", save)
+    with pytest.raises(TrainingInterrupted, match="the checkpoint of iteration 1 "):
+        train(compose_config("iterations=3"), tmp_path)
+    assert ckpt.load(tmp_path / "checkpoints" / "last.pt")["iteration"] == 1
+    assert list(pd.read_csv(tmp_path / "metrics.csv")["iteration"]) == [1]
+
+
+def test_a_ctrl_c_in_an_evaluation_names_the_checkpoint_on_disk(compose_config,
+                                                                tmp_path, monkeypatch):
+    def test_runs(done, *args, **kwargs):
+        raise KeyboardInterrupt  # iteration 2's update is done, its checkpoint is not
+    monkeypatch.setattr(loop, "test_runs", test_runs)
+    with pytest.raises(TrainingInterrupted,
+                       match="during iteration 2; the checkpoint of iteration 1 "):
+        train(compose_config("iterations=3", "eval.interval=2"), tmp_path)
+    assert ckpt.load(tmp_path / "checkpoints" / "last.pt")["iteration"] == 1
+
+
+def test_held_ctrl_c_raises_when_the_outermost_block_ends():
+    from neural_homeostat.training.runtime import watch_ctrl_c
+    with watch_ctrl_c() as ctrl_c:
+        done = []
+        with pytest.raises(KeyboardInterrupt):
+            with ctrl_c.held():
+                with ctrl_c.held():
+                    os.kill(os.getpid(), signal.SIGINT)
+                    time.sleep(0.05)
+                    done.append("inner")
+                done.append("outer")
+        assert done == ["inner", "outer"] and ctrl_c.is_set()
+        with pytest.raises(KeyboardInterrupt):  # outside a held block: at once
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)
+        with pytest.raises(ValueError):  # an error inside the block is its own
+            with ctrl_c.held():
+                raise ValueError("boom")
+
+
 def test_another_error_is_not_taken_for_a_ctrl_c(compose_config, tmp_path, monkeypatch):
     def update(*args, **kwargs):
         raise RuntimeError("boom")
