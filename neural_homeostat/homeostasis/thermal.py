@@ -211,7 +211,7 @@ class HeatModel:
 
     def _exchange(self, air_celsius: Optional[np.ndarray],
                   ground_celsius: Optional[np.ndarray], like: np.ndarray) -> _Exchange:
-        """The coefficients of the temperature-dependent terms, for :meth:`_exchanges`."""
+        """The coefficients of the temperature-dependent terms (:meth:`_exchanges`)."""
         xp = array_namespace(like)
         area = self.skin_area
         air = (self.air_celsius if air_celsius is None

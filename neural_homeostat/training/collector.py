@@ -20,10 +20,11 @@ log-prob in one call without distribution objects
 ``torch.inference_mode`` (no autograd bookkeeping per operation), the action mapped to
 [-1, 1] in numpy and writes through numpy views of the preallocated batch. Each gives
 the same values as the general path (tests hold them to it);
-``scripts/profile_step.py`` prints the split of one step. (Splitting the batch into groups whose physics overlaps the other
-groups' policy was measured slower than this on a 2-core machine, and it would change
-the shapes the policy's float32 kernels see, hence their rounding, so it is not
-offered.)
+``scripts/profile_step.py`` prints the split of one step. (Splitting the batch into
+groups whose physics overlaps the other groups' policy was measured slower than this
+on a 2-core machine, and it would change the shapes the policy's float32 kernels see,
+hence their rounding, and the random stream, so it is not offered; README's
+"Measured figures" gives the numbers.)
 """
 
 from __future__ import annotations
