@@ -54,12 +54,17 @@ def _orthogonal_linear(in_features: int, out_features: int, gain: float) -> nn.L
 
 
 def _trunk(in_features: int, hidden: Sequence[int], activation: str | type[nn.Module],
-           gain: float) -> nn.Sequential:
-    """Linear + activation per entry of ``hidden``; empty ``hidden`` gives the identity."""
+           gain: float, norm: nn.Module | None = None,
+           layer_norm: bool = False) -> nn.Sequential:
+    """``norm`` (if given), then Linear (+ LayerNorm) + activation per entry of
+    ``hidden``; empty ``hidden`` and no ``norm`` give the identity."""
     act = _activation_class(activation)
-    layers: list[nn.Module] = []
+    layers: list[nn.Module] = [] if norm is None else [norm]
     for width in hidden:
-        layers += [_orthogonal_linear(in_features, int(width), gain), act()]
+        layers.append(_orthogonal_linear(in_features, int(width), gain))
+        if layer_norm:
+            layers.append(nn.LayerNorm(int(width)))
+        layers.append(act())
         in_features = int(width)
     return nn.Sequential(*layers)
 
@@ -78,14 +83,19 @@ class BetaPolicyNet(nn.Module):
       activation: activation class or name, after every hidden layer.
       head_gain: orthogonal gain of the two heads.
       hidden_gain: orthogonal gain of the hidden layers.
+      norm: a module applied to the observation first (the running observation
+        normalisation, :class:`~neural_homeostat.agents.normalization.
+        RunningObservationNorm`, shared with the critic); None: the raw observation.
+      layer_norm: a LayerNorm after every hidden linear layer, before its activation.
     """
 
     def __init__(self, obs_dim: int, action_dim: int, hidden: Sequence[int] = (256, 64),
                  activation: str | type[nn.Module] = nn.Tanh, head_gain: float = 0.01,
-                 hidden_gain: float = 1.0) -> None:
+                 hidden_gain: float = 1.0, norm: nn.Module | None = None,
+                 layer_norm: bool = False) -> None:
         super().__init__()
         hidden = tuple(int(w) for w in hidden)
-        self.trunk = _trunk(obs_dim, hidden, activation, hidden_gain)
+        self.trunk = _trunk(obs_dim, hidden, activation, hidden_gain, norm, layer_norm)
         features = hidden[-1] if hidden else obs_dim
         self.alpha_head = _orthogonal_linear(features, action_dim, head_gain)
         self.beta_head = _orthogonal_linear(features, action_dim, head_gain)
@@ -114,7 +124,8 @@ class BetaPolicyNet(nn.Module):
 
 def make_actor(obs_dim: int, action_dim: int, hidden: Sequence[int] = (256, 64),
                activation: str | type[nn.Module] = nn.Tanh, head_gain: float = 0.01,
-               hidden_gain: float = 1.0, log_prob_eps: float = LOG_PROB_EPS
+               hidden_gain: float = 1.0, log_prob_eps: float = LOG_PROB_EPS,
+               norm: nn.Module | None = None, layer_norm: bool = False
                ) -> ProbabilisticActor:
     """The Beta policy as a TorchRL actor (SPEC 5).
 
@@ -132,8 +143,11 @@ def make_actor(obs_dim: int, action_dim: int, hidden: Sequence[int] = (256, 64),
       hidden_gain: orthogonal gain of the hidden layers.
       log_prob_eps: clamp applied to actions before ``log_prob`` (see
         :data:`~neural_homeostat.agents.beta.LOG_PROB_EPS`).
+      norm: the observation's normalisation, applied first (see :class:`BetaPolicyNet`).
+      layer_norm: a LayerNorm after every hidden linear layer.
     """
-    net = BetaPolicyNet(obs_dim, action_dim, hidden, activation, head_gain, hidden_gain)
+    net = BetaPolicyNet(obs_dim, action_dim, hidden, activation, head_gain, hidden_gain,
+                        norm, layer_norm)
     module = TensorDictModule(net, in_keys=[OBSERVATION_KEY], out_keys=[ALPHA_KEY, BETA_KEY])
     return ProbabilisticActor(
         module,
@@ -150,7 +164,8 @@ def make_actor(obs_dim: int, action_dim: int, hidden: Sequence[int] = (256, 64),
 
 def make_critic(obs_dim: int, hidden: Sequence[int] = (256, 64),
                 activation: str | type[nn.Module] = nn.Tanh, hidden_gain: float = 1.0,
-                output_gain: float = 1.0) -> ValueOperator:
+                output_gain: float = 1.0, norm: nn.Module | None = None,
+                layer_norm: bool = False) -> ValueOperator:
     """The value network ``V(observation)``, separate from the policy (SPEC 5).
 
     Reads ``"observation"``; writes ``"state_value"`` of shape ``(..., 1)``.
@@ -161,9 +176,11 @@ def make_critic(obs_dim: int, hidden: Sequence[int] = (256, 64),
       activation: activation class or name.
       hidden_gain: orthogonal gain of the hidden layers.
       output_gain: orthogonal gain of the scalar output layer.
+      norm: the observation's normalisation, applied first (the actor's own module).
+      layer_norm: a LayerNorm after every hidden linear layer.
     """
     hidden = tuple(int(w) for w in hidden)
     features = hidden[-1] if hidden else obs_dim
-    net = nn.Sequential(_trunk(obs_dim, hidden, activation, hidden_gain),
+    net = nn.Sequential(_trunk(obs_dim, hidden, activation, hidden_gain, norm, layer_norm),
                         _orthogonal_linear(features, 1, output_gain))
     return ValueOperator(net, in_keys=[OBSERVATION_KEY], out_keys=[VALUE_KEY])

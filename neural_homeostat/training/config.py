@@ -171,6 +171,18 @@ class PPOConfig:
     """Samples per forward/backward pass inside a minibatch; the gradients of the chunks
     are accumulated, weighted by their size, into the minibatch's one step (same maths,
     less memory traffic); 0: the whole minibatch at once."""
+    obs_norm: bool = False
+    """Running observation normalisation at the input of both networks (part of the
+    policy: its statistics are saved with the actor and applied wherever it acts).
+    The statistics are frozen within an iteration and updated from each batch after
+    its update. False (the paper): the raw observation."""
+    obs_norm_clip: float = 10.0
+    """With ``obs_norm``: bound on a normalised element, in standard deviations."""
+    reward_scale: bool = False
+    """Divide each batch's rewards by the running standard deviation of the
+    discounted return (``gamma``) before GAE. False (the paper): raw rewards."""
+    layer_norm: bool = False
+    """A LayerNorm after every hidden linear layer of both networks."""
 
 
 @dataclasses.dataclass
@@ -414,7 +426,8 @@ def validate(cfg: DictConfig) -> None:
         raise ConfigError(f"agent.gamma must lie in (0, 1], got {a.gamma}")
     if not 0.0 <= a.lmbda <= 1.0:
         raise ConfigError(f"agent.lmbda must lie in [0, 1], got {a.lmbda}")
-    for key in ("lr", "lr_final", "adam_eps", "max_grad_norm", "clip_epsilon"):
+    for key in ("lr", "lr_final", "adam_eps", "max_grad_norm", "clip_epsilon",
+                "obs_norm_clip"):
         if not a[key] > 0:
             raise ConfigError(f"agent.{key} must be > 0, got {a[key]}")
     try:

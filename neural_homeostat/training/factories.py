@@ -19,6 +19,7 @@ from torchrl.envs.utils import ExplorationType
 from torchrl.objectives.value import GAE
 
 from neural_homeostat.agents import ClipKLPPOLoss, make_actor, make_critic
+from neural_homeostat.agents.normalization import ReturnScaler, RunningObservationNorm
 from neural_homeostat.envs.batched import available_cores
 from neural_homeostat.envs.factory import make_env
 from neural_homeostat.training.collector import BatchCollector
@@ -74,11 +75,17 @@ def env_maker(cfg: DictConfig, evaluation: bool = False) -> EnvFn:
 def make_models(agent: DictConfig, obs_dim: int, action_dim: int,
                 device: torch.device) -> tuple[ProbabilisticTensorDictSequential,
                                                TensorDictModule]:
-    """The Beta actor and the separate critic (SPEC 5) on ``device``."""
+    """The Beta actor and the separate critic (SPEC 5) on ``device``; with
+    ``agent.obs_norm`` both read the observation through one
+    :class:`~neural_homeostat.agents.normalization.RunningObservationNorm`."""
     hidden, activation = tuple(int(w) for w in agent.hidden), str(agent.activation)
+    norm = (RunningObservationNorm(obs_dim, clip=float(agent.obs_norm_clip))
+            if agent.obs_norm else None)
+    layer_norm = bool(agent.layer_norm)
     actor = make_actor(obs_dim, action_dim, hidden=hidden, activation=activation,
-                       head_gain=agent.head_gain)
-    critic = make_critic(obs_dim, hidden=hidden, activation=activation)
+                       head_gain=agent.head_gain, norm=norm, layer_norm=layer_norm)
+    critic = make_critic(obs_dim, hidden=hidden, activation=activation, norm=norm,
+                         layer_norm=layer_norm)
     return actor.to(device), critic.to(device)
 
 
@@ -112,15 +119,30 @@ class Learner:
     optimizer: torch.optim.Adam
     params: list
     """Actor and critic parameters together (the optimiser's and the clipping's)."""
+    obs_norm: RunningObservationNorm | None = None
+    """The networks' shared observation normalisation (``agent.obs_norm``)."""
+    reward_scaler: ReturnScaler | None = None
+    """Divides each batch's rewards before GAE (``agent.reward_scale``)."""
 
     def state_dict(self) -> dict[str, Any]:
-        return {**policy_state(self.actor), "critic": self.critic.state_dict(),
-                "optimizer": self.optimizer.state_dict()}
+        state = {**policy_state(self.actor), "critic": self.critic.state_dict(),
+                 "optimizer": self.optimizer.state_dict()}
+        if self.reward_scaler is not None:
+            state["reward_scaler"] = self.reward_scaler.state_dict()
+        return state
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         load_policy(self.actor, state)
         self.critic.load_state_dict(state["critic"])
         self.optimizer.load_state_dict(state["optimizer"])
+        if self.reward_scaler is not None:
+            self.reward_scaler.load_state_dict(state["reward_scaler"])
+
+    def observe(self, batch) -> None:
+        """After an iteration's update: folds its batch's observations into the
+        observation statistics (the next iteration collects with them)."""
+        if self.obs_norm is not None:
+            self.obs_norm.update(batch.get("observation"))
 
     def set_lr(self, lr: float) -> None:
         for group in self.optimizer.param_groups:
@@ -128,13 +150,18 @@ class Learner:
 
 
 def make_learner(agent: DictConfig, obs_dim: int, action_dim: int,
-                 device: torch.device) -> Learner:
-    """Models, loss, GAE and optimiser of one run (seed torch before calling)."""
+                 device: torch.device, num_envs: int = 1) -> Learner:
+    """Models, loss, GAE and optimiser of one run (seed torch before calling);
+    ``num_envs``: the training batches' environments (for ``agent.reward_scale``)."""
     actor, critic = make_models(agent, obs_dim, action_dim, device)
     params = list(actor.parameters()) + list(critic.parameters())
+    norms = [m for m in actor.modules() if isinstance(m, RunningObservationNorm)]
+    scaler = (ReturnScaler(num_envs, float(agent.gamma)).to(device)
+              if agent.reward_scale else None)
     return Learner(actor=actor, critic=critic, loss=make_loss(agent, actor, critic),
                    gae=make_gae(agent, critic), optimizer=make_optimizer(agent, params),
-                   params=params)
+                   params=params, obs_norm=norms[0] if norms else None,
+                   reward_scaler=scaler)
 
 
 def env_sizes(env_fn: EnvFn) -> tuple[int, int]:

@@ -92,7 +92,8 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[s
     env_fn = factories.env_maker(cfg)
     obs_dim, action_dim = factories.env_sizes(env_fn)
     torch.manual_seed(derive_seed(cfg.seed, Stream.INIT))
-    learner = factories.make_learner(cfg.agent, obs_dim, action_dim, device)
+    learner = factories.make_learner(cfg.agent, obs_dim, action_dim, device,
+                                     int(cfg.collector.num_envs))
     progress = begin(cfg, run_dir, state, learner)
     if progress.iteration >= cfg.iterations:
         return finish(cfg, run_dir, progress, learner, env_root, task, device)
@@ -216,15 +217,17 @@ def iterate(k: int, cfg: DictConfig, collector, learner: factories.Learner,
     t1 = time.perf_counter()
     episodes = batch_episodes(batch, cfg.collector.max_episode_steps,
                               task.viability_bound)
+    metrics = batch_metrics(batch, episodes)  # before the update may scale the rewards
     with torch_threads(cfg.threads.learn):
         losses = ppo_update(batch, learner, cfg.agent)
+        learner.observe(batch)
     collector.update_policy_weights_()
     t2 = time.perf_counter()
 
     progress.add(batch.numel(), episodes)
     return {
         "iteration": progress.iteration, "frames": progress.frames,
-        **batch_metrics(batch, episodes), **losses,
+        **metrics, **losses,
         "train/deaths_cumulative": float(progress.counters.deaths),
         "train/physics_errors_cumulative": float(progress.counters.physics_errors),
         "train/lr": lr,

@@ -52,6 +52,13 @@ def policy_sizes(actor_state: Mapping[str, torch.Tensor]) -> tuple[int, int]:
     return int(matrices[0][1].shape[1]), int(heads[0].shape[0])
 
 
+def stored_agent(agent: Mapping[str, Any]) -> Any:
+    """A stored ``agent`` node over the schema's defaults: a checkpoint written before
+    an option existed reads as that option's default (the paper's networks)."""
+    from neural_homeostat.training.config import PPOConfig
+    return OmegaConf.merge(OmegaConf.structured(PPOConfig), OmegaConf.create(dict(agent)))
+
+
 def read_policy(state: Mapping[str, Any]) -> ProbabilisticTensorDictSequential:
     """The actor of a loaded checkpoint, on the CPU and in eval mode, built from the
     networks its config names.
@@ -61,7 +68,7 @@ def read_policy(state: Mapping[str, Any]) -> ProbabilisticTensorDictSequential:
     """
     from neural_homeostat.training.factories import make_models
     obs_dim, action_dim = policy_sizes(state[ACTOR])
-    actor, _ = make_models(OmegaConf.create(state["config"]["agent"]), obs_dim,
+    actor, _ = make_models(stored_agent(state["config"]["agent"]), obs_dim,
                            action_dim, torch.device("cpu"))
     try:
         load_policy(actor, state)

@@ -70,10 +70,17 @@ def ppo_update(batch: TensorDictBase, learner: Learner,
                agent: DictConfig) -> dict[str, float]:
     """GAE and advantage standardisation over the whole batch, then the PPO epochs.
 
+    With ``agent.reward_scale`` the batch's rewards are first divided, in place, by
+    the running standard deviation of the discounted return (the learner's
+    :class:`~neural_homeostat.agents.normalization.ReturnScaler`).
+
     Each epoch shuffles the batch into minibatches of ``agent.minibatch_size``, one
     :func:`minibatch_step` each. Returns the ``loss/`` metrics averaged over every
     minibatch of the iteration.
     """
+    if learner.reward_scaler is not None:
+        learner.reward_scaler.scale_(batch.get(("next", "reward")),
+                                     batch.get(("next", "done")))
     with torch.no_grad():
         learner.gae(batch)
     standardise_advantage(batch)
