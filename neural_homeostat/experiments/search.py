@@ -1,0 +1,384 @@
+"""A hyperparameter search over the learner's levers, on a short proxy budget.
+
+    python -m neural_homeostat.experiments.search study=results/search/trp_homeo \\
+        runs=../search_runs trials=12 jobs=2
+
+Optuna (TPE, seeded) proposes the levers of :func:`suggest` on top of an experiment
+overlay (``base=fast``); each trial is one ``train.py`` run of ``frames`` steps on
+the tuning seeds (``seeds``, not the seeds of the final runs), one physics and one
+torch thread each, ``jobs`` trials at once. Its objective is the mean over seeds of
+the final test episode length (``eval_episodes`` episodes capped at
+``eval_max_steps``), higher is better.
+
+The study lives in ``<study>/journal.log`` (Optuna's journal storage, a text file):
+run the same command again and it carries on. A trial that a Ctrl-C or a kill left
+unfinished resumes its run directory (exact) before new trials start. After every
+trial ``<study>/trials.csv`` (number, parameters, objective, seed, frames, wall
+time, load) and ``<study>/search.png`` are written again; commit the study folder.
+The run directories (``runs``, outside the repository) hold each trial's
+``metrics.csv`` and checkpoints.
+
+Needs ``optuna`` (``pip install -e ".[search]"``) and the repository's ``train.py``
+and ``conf/`` (run it from the repository root).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import pandas as pd
+
+from neural_homeostat.cli import UsageError, parse_args, run_main
+
+JOURNAL, TRIALS, FIGURE = "journal.log", "trials.csv", "search.png"
+
+
+@dataclasses.dataclass
+class SearchConfig:
+    """Optuna search of the CPU recipe's levers on a proxy budget (resumable)."""
+
+    study: str = "results/search/trp_homeo"
+    """Folder of the study: journal.log (the storage), trials.csv, search.png."""
+    runs: str = "???"
+    """Folder of the trials' run directories (outside the repository)."""
+    trials: int = 12
+    """Finished trials the study should hold when this call returns."""
+    jobs: int = 2
+    """Trials run at once (one core each)."""
+    frames: int = 2_000_000
+    """Proxy budget of a trial, in environment steps (rounded down to iterations)."""
+    env: str = "trp"
+    """Task of the trials."""
+    reward: str = "homeo"
+    """Reward of the trials."""
+    seeds: str = "1000"
+    """Tuning seeds, comma-separated: each trial trains once per seed."""
+    sampler_seed: int = 0
+    """Seed of the TPE sampler."""
+    startup_trials: int = 6
+    """Trials drawn at random before TPE models the results."""
+    base: str = "fast"
+    """The experiment overlay the trials start from (conf/experiment/)."""
+    eval_episodes: int = 10
+    """Test episodes at the end of a trial (and half-way)."""
+    eval_max_steps: int = 20000
+    """Cap on a test episode of a trial, in control steps."""
+    train_script: str = "train.py"
+    """The training entry point (the repository's train.py)."""
+    extra: str = ""
+    """More overrides for every trial, space-separated (e.g. env.n_red=6)."""
+
+
+SPACE: dict[str, tuple] = {
+    "agent.gamma": (0.99, 0.995, 0.998, 0.999),
+    "agent.lmbda": (0.9, 0.95, 0.98),
+    "agent.lr": (1e-4, 1e-3),                  # log-uniform
+    "agent.entropy_coeff": (1e-4, 1e-2),       # log-uniform
+    "agent.epochs": (2, 4, 8),
+    "steps_per_env": (128, 256, 512),          # frames_per_batch / num_envs
+    "minibatches": (2, 4, 8),                  # per epoch
+    "agent.hidden": ("[256,64]", "[256,256]", "[64,64]"),
+    "agent.obs_norm": (True, False),
+    "agent.reward_scale": (True, False),
+    "agent.layer_norm": (False, True),
+}
+"""The levers and their ranges: a choice among the values, or (low, high) for the
+two log-uniform floats."""
+
+LOG_UNIFORM = ("agent.lr", "agent.entropy_coeff")
+
+
+def suggest(trial) -> dict[str, Any]:
+    """The levers of one trial, drawn from :data:`SPACE`."""
+    out: dict[str, Any] = {}
+    for name, values in SPACE.items():
+        if name in LOG_UNIFORM:
+            out[name] = trial.suggest_float(name, *values, log=True)
+        else:
+            out[name] = trial.suggest_categorical(name, list(values))
+    return out
+
+
+def overrides(params: dict[str, Any], num_envs: int, frames: int) -> list[str]:
+    """``train.py`` overrides of a trial's levers for a budget of ``frames`` steps."""
+    steps = int(params["steps_per_env"])
+    batch = num_envs * steps
+    iterations = max(1, frames // batch)
+    out = [f"collector.frames_per_batch={batch}", f"iterations={iterations}",
+           f"agent.minibatch_size={batch // int(params['minibatches'])}",
+           f"eval.interval={max(1, iterations // 2)}",
+           f"checkpoint.interval={max(1, iterations // 4)}"]
+    for name, value in params.items():
+        if name.startswith("agent."):
+            text = str(value).lower() if isinstance(value, bool) else str(value)
+            out.append(f"{name}={text}")
+    return out
+
+
+def _base_num_envs(base: str, conf: Path) -> int:
+    import yaml
+
+    path = conf / "experiment" / f"{base}.yaml"
+    if not path.is_file():
+        raise UsageError(f"base={base}: no {path}")
+    data = yaml.safe_load(path.read_text()) or {}
+    return int(data.get("collector", {}).get("num_envs", 10))
+
+
+class Search:
+    """One call of the search: its config, storage and trial runner."""
+
+    def __init__(self, cfg: SearchConfig) -> None:
+        try:
+            import optuna
+        except ImportError:
+            raise UsageError("the search needs optuna: pip install -e \".[search]\"") from None
+        self.optuna = optuna
+        self.cfg = cfg
+        self.script = Path(cfg.train_script).resolve()
+        if not self.script.is_file():
+            raise UsageError(f"train_script={cfg.train_script}: no such file (run the "
+                             "search from the repository root)")
+        self.num_envs = _base_num_envs(cfg.base, self.script.parent / "conf")
+        try:
+            self.seeds = [int(s) for s in str(cfg.seeds).split(",") if s.strip()]
+        except ValueError:
+            raise UsageError(f"seeds={cfg.seeds}: expected comma-separated integers"
+                             ) from None
+        if not self.seeds:
+            raise UsageError("seeds= names no seed")
+        for key in ("trials", "jobs", "frames", "eval_episodes", "eval_max_steps"):
+            if getattr(cfg, key) < 1:
+                raise UsageError(f"{key} must be >= 1, got {getattr(cfg, key)}")
+        if cfg.frames < self.num_envs * max(SPACE["steps_per_env"]):
+            raise UsageError(f"frames={cfg.frames} is less than one iteration of the "
+                             f"largest batch ({self.num_envs * max(SPACE['steps_per_env'])})")
+        self.folder, self.runs = Path(cfg.study), Path(cfg.runs)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.runs.mkdir(parents=True, exist_ok=True)
+        from optuna.storages import JournalStorage
+        from optuna.storages.journal import JournalFileBackend
+        storage = JournalStorage(JournalFileBackend(str(self.folder / JOURNAL)))
+        self.study = optuna.create_study(
+            study_name=self.folder.name, storage=storage, direction="maximize",
+            load_if_exists=True)
+        # Seeded by the trials already stored too, so a call that carries a study on
+        # draws new levers (the same seed again would repeat the first call's draws),
+        # and the same history gives the same draws.
+        self.study.sampler = optuna.samplers.TPESampler(
+            seed=cfg.sampler_seed + len(self.study.get_trials(deepcopy=False)),
+            n_startup_trials=cfg.startup_trials)
+        self.study.set_user_attr("task", f"{cfg.env}/{cfg.reward}")
+        self.study.set_user_attr("frames", cfg.frames)
+        self.study.set_user_attr("base", cfg.base)
+        self.lock = threading.Lock()
+        self.stopped = threading.Event()
+
+    # ----------------------------------------------------------------- trials
+    def run_dir(self, number: int, seed: int) -> Path:
+        return self.runs / f"trial_{number:04d}_seed{seed}"
+
+    def command(self, params: dict[str, Any], run_dir: Path, seed: int) -> list[str]:
+        cfg = self.cfg
+        if (run_dir / "checkpoints" / "last.pt").is_file():
+            return [sys.executable, str(self.script), f"resume={run_dir}"]
+        return [sys.executable, str(self.script), f"experiment={cfg.base}",
+                f"env={cfg.env}", f"reward={cfg.reward}", f"seed={seed}",
+                *overrides(params, self.num_envs, cfg.frames),
+                f"eval.episodes={cfg.eval_episodes}",
+                f"eval.max_steps={cfg.eval_max_steps}",
+                "collector.physics_threads=1", "threads.collect=1", "threads.learn=1",
+                "progress=false", *cfg.extra.split(), f"hydra.run.dir={run_dir}"]
+
+    def train_once(self, number: int, params: dict[str, Any], seed: int) -> dict:
+        run_dir = self.run_dir(number, seed)
+        cmd = self.command(params, run_dir, seed)
+        env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+               "HYDRA_FULL_ERROR": "0", "OMP_NUM_THREADS": "1"}
+        log = run_dir.with_suffix(".log")
+        t0 = time.time()
+        with open(log, "a") as out:
+            done = subprocess.run(cmd, cwd=self.script.parent, env=env, stdout=out,
+                                  stderr=subprocess.STDOUT)
+        wall = time.time() - t0
+        if done.returncode == 130:
+            self.stopped.set()
+            raise KeyboardInterrupt
+        if done.returncode != 0:
+            raise RuntimeError(f"trial {number} seed {seed} failed (exit "
+                               f"{done.returncode}); see {log}")
+        summary = json.loads((run_dir / "summary.json").read_text())
+        metrics = pd.read_csv(run_dir / "metrics.csv")
+        train_s = float((metrics["train/time_collect_s"]
+                         + metrics["train/time_update_s"]).sum())
+        return {"length": float(summary["eval"]["eval/length_mean"]),
+                "frames": int(summary["frames"]), "train_s": train_s, "wall_s": wall,
+                "load1": os.getloadavg()[0]}
+
+    def evaluate(self, number: int, params: dict[str, Any]) -> tuple[float, dict]:
+        results = [self.train_once(number, params, seed) for seed in self.seeds]
+        value = sum(r["length"] for r in results) / len(results)
+        attrs = {"seeds": ",".join(map(str, self.seeds)),
+                 "lengths": ",".join(f"{r['length']:.1f}" for r in results),
+                 "frames": sum(r["frames"] for r in results),
+                 "train_s": round(sum(r["train_s"] for r in results), 1),
+                 "wall_s": round(sum(r["wall_s"] for r in results), 1),
+                 "load1": round(max(r["load1"] for r in results), 2)}
+        return value, attrs
+
+    def finish(self, trial, params: dict[str, Any]) -> None:
+        """Trains ``trial`` (an ``optuna.trial.Trial``) on every seed and tells the
+        study its objective; a Ctrl-C leaves it RUNNING for the next call."""
+        number = trial.number
+        try:
+            value, attrs = self.evaluate(number, params)
+        except KeyboardInterrupt:
+            return  # left RUNNING: the next call resumes it
+        except RuntimeError as err:
+            print(f"search: {err}", file=sys.stderr)
+            with self.lock:
+                self.study.tell(number, state=self.optuna.trial.TrialState.FAIL)
+                self.write()
+            return
+        with self.lock:
+            for key, v in attrs.items():
+                trial.set_user_attr(key, v)
+            self.study.tell(number, value)
+            self.write()
+        print(f"search: trial {number}: test length {value:.0f} "
+              f"({attrs['lengths']}), {attrs['train_s']:.0f} s of training")
+
+    def worker(self) -> None:
+        while not self.stopped.is_set():
+            with self.lock:
+                if self.finished() + self.running_here >= self.cfg.trials:
+                    return
+                trial = self.study.ask()
+                params = suggest(trial)
+                self.running_here += 1
+            try:
+                self.finish(trial, params)
+            finally:
+                with self.lock:
+                    self.running_here -= 1
+
+    def finished(self) -> int:
+        states = (self.optuna.trial.TrialState.COMPLETE,)
+        return len(self.study.get_trials(deepcopy=False, states=states))
+
+    def run(self) -> pd.DataFrame:
+        left = self.study.get_trials(deepcopy=False,
+                                     states=(self.optuna.trial.TrialState.RUNNING,))
+        self.running_here = 0
+        with ThreadPoolExecutor(max_workers=self.cfg.jobs) as pool:
+            for t in left:  # unfinished by an earlier call: resume their runs
+                print(f"search: resuming trial {t.number}")
+                pool.submit(self.finish, unfinished_trial(self.study, t), dict(t.params))
+        if self.stopped.is_set():
+            raise KeyboardInterrupt
+        with ThreadPoolExecutor(max_workers=self.cfg.jobs) as pool:
+            for f in [pool.submit(self.worker) for _ in range(self.cfg.jobs)]:
+                f.result()
+        if self.stopped.is_set():
+            raise KeyboardInterrupt
+        return self.write()
+
+    # ---------------------------------------------------------------- outputs
+    def write(self) -> pd.DataFrame:
+        table = trials_table(self.study)
+        table.to_csv(self.folder / TRIALS, index=False)
+        plot_search(table, self.folder / FIGURE, self.study.user_attrs)
+        return table
+
+
+def unfinished_trial(study, frozen):
+    """A writable handle (``optuna.trial.Trial``) on a trial an earlier call left
+    RUNNING. Optuna has no public way from a stored trial to its handle: this reads
+    its private ``_trial_id``, here only (``tests/experiments/test_search.py``
+    fails if Optuna renames it)."""
+    import optuna
+
+    return optuna.trial.Trial(study, frozen._trial_id)
+
+
+def trials_table(study) -> pd.DataFrame:
+    """One row per trial: number, state, objective, its attributes, its levers."""
+    rows = []
+    for t in study.get_trials(deepcopy=False):
+        rows.append({"number": t.number, "state": t.state.name,
+                     "objective": t.value if t.value is not None else math.nan,
+                     **{k: t.user_attrs.get(k) for k in
+                        ("seeds", "lengths", "frames", "train_s", "wall_s", "load1")},
+                     **{k: t.params.get(k) for k in SPACE}})
+    return pd.DataFrame(rows)
+
+
+def plot_search(table: pd.DataFrame, path: Path, attrs: dict) -> None:
+    """The objective by trial, and against each lever."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    done = table[table["state"] == "COMPLETE"]
+    levers = list(SPACE)
+    cols = 4
+    rows = 1 + math.ceil(len(levers) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows))
+    ax = axes[0, 0]
+    ax.plot(done["number"], done["objective"], "o-", ms=4)
+    if len(done):
+        ax.plot(done["number"], done["objective"].cummax(), "k--", lw=1, label="best")
+        ax.legend(fontsize=7)
+    ax.set_xlabel("trial")
+    ax.set_ylabel("test length (steps)")
+    ax.set_title(f"{attrs.get('task', '')}, {attrs.get('frames', 0):.2g} steps", fontsize=9)
+    for a in axes[0, 1:]:
+        a.axis("off")
+    for i, lever in enumerate(levers):
+        a = axes[1 + i // cols, i % cols]
+        x = done[lever]
+        if lever in LOG_UNIFORM:
+            a.set_xscale("log")
+            a.plot(x.astype(float), done["objective"], "o", ms=4)
+        else:
+            labels = [str(v) for v in SPACE[lever]]
+            pos = {v: j for j, v in enumerate(labels)}
+            a.plot([pos.get(str(v), -1) for v in x], done["objective"], "o", ms=4,
+                   alpha=0.7)
+            a.set_xticks(range(len(labels)), labels, fontsize=7)
+        a.set_title(lever.replace("agent.", ""), fontsize=9)
+    for j in range(len(levers), (rows - 1) * cols):
+        axes[1 + j // cols, j % cols].axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main(argv: Optional[Sequence[str]] = None) -> pd.DataFrame:
+    cfg = parse_args(SearchConfig, sys.argv[1:] if argv is None else argv)
+    if cfg.runs in ("???", ""):
+        raise UsageError("runs= is required: a folder for the trials' run directories")
+    search = Search(cfg)
+    print(f"search: study {search.folder} ({search.finished()} trials finished), "
+          f"{cfg.env}/{cfg.reward}, {cfg.frames:.3g} steps per trial and seed, seeds "
+          f"{cfg.seeds}, {cfg.jobs} at once, on {platform.processor() or platform.machine()}")
+    table = search.run()
+    done = table[table["state"] == "COMPLETE"].sort_values("objective", ascending=False)
+    print(done.head(5).to_string(index=False))
+    print(f"trials: {search.folder / TRIALS}; figure: {search.folder / FIGURE}")
+    return table
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main))
