@@ -16,6 +16,7 @@ command                    files (besides ``command.json`` and the figure)
 ``perturbation``           ``perturbation.npz``, ``perturbation.csv``
 ``random_policy out=FILE`` one row per episode (:data:`RANDOM_POLICY_COLUMNS`)
 ``figures``                ``table.md``, ``table.csv``, ``table_runs.csv``
+``choice``                 the clamping files, and ``choice.json``
 =========================  ===========================================================
 
 The committed results (``results/`` at the repository root) also hold
@@ -29,7 +30,7 @@ import json
 import math
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
@@ -231,3 +232,55 @@ __all__ = ["MANIFEST_COLUMNS", "RANDOM_POLICY_COLUMNS", "load_eval", "load_manif
            "load_perturbation", "load_random_policy", "load_sweep",
            "load_thermal_clamping", "load_trace", "load_trp_clamping",
            "perturbation_summary", "thermal_summary"]
+
+
+# ------------------------------------------------------------ behavioural numbers
+CHOICE_GAP = 1.0
+"""Fig. 4's choice cells: one clamped nutrient at least this far below the other."""
+
+
+def wilson_interval(successes: float, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion (95 % by default)."""
+    if n <= 0:
+        return (math.nan, math.nan)
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def choice_by_need(trials: pd.DataFrame, kinds: Sequence[str] = ("blue", "red"),
+                   gap: float = CHOICE_GAP) -> dict[str, float]:
+    """Does the agent eat what it lacks? From the TRP clamping trials
+    (``trp_trials.csv``): in the cells where one clamped nutrient is at least ``gap``
+    below the other, ``p_lacking`` = P(the first meal is of the lacking colour | a
+    meal), over ``meals`` meals, with its 95 % Wilson interval ``[low, high]``, and
+    ``p_meal`` = P(a meal) over those ``trials``. A meal of two colours in one step
+    counts for each in proportion. Chance is 0.5 with one ball of each colour."""
+    if len(kinds) != 2:
+        raise ValueError(f"choice by need compares two nutrients, got {list(kinds)}")
+    a, b = kinds
+    diff = trials[f"clamp_{a}"] - trials[f"clamp_{b}"]
+    cells = trials[diff.abs() >= gap - 1e-9]
+    meals = cells[cells["end"] == "meal"]
+    lacking = np.where(meals[f"clamp_{a}"] < meals[f"clamp_{b}"],
+                       meals[f"eaten_{a}"], meals[f"eaten_{b}"])
+    n = len(meals)
+    hits = float(lacking.sum())
+    low, high = wilson_interval(hits, n)
+    return {"p_lacking": hits / n if n else math.nan, "low": low, "high": high,
+            "meals": n, "trials": len(cells),
+            "p_meal": n / len(cells) if len(cells) else math.nan}
+
+
+def thermal_response(summary: pd.DataFrame) -> dict[str, float]:
+    """Fig. 5 b, c in one number: the late motor activity (RMS of the motor actions)
+    clamped hot over clamped cold, from ``thermal_clamping.csv``; below 1 the agent
+    moves less when it believes it is hot, as the paper's does."""
+    clamped = summary.dropna(subset=["clamp"])
+    hot = clamped.loc[clamped["clamp"].idxmax()]
+    cold = clamped.loc[clamped["clamp"].idxmin()]
+    return {"motor_rms_hot": float(hot["motor_rms_late"]),
+            "motor_rms_cold": float(cold["motor_rms_late"]),
+            "hot_over_cold": float(hot["motor_rms_late"] / cold["motor_rms_late"]),
+            "clamp_hot": float(hot["clamp"]), "clamp_cold": float(cold["clamp"])}
