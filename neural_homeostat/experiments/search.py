@@ -126,6 +126,19 @@ def overrides(params: dict[str, Any], num_envs: int, frames: int) -> list[str]:
     return out
 
 
+def cpu_model() -> str:
+    """This machine's CPU, as ``/proc/cpuinfo`` names it, and its core count."""
+    name = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{name}, {os.cpu_count()} cores"
+
+
 def _base_num_envs(base: str, conf: Path) -> int:
     import yaml
 
@@ -224,7 +237,7 @@ class Search:
                          + metrics["train/time_update_s"]).sum())
         return {"length": float(summary["eval"]["eval/length_mean"]),
                 "frames": int(summary["frames"]), "train_s": train_s, "wall_s": wall,
-                "load1": os.getloadavg()[0]}
+                "load1": os.getloadavg()[0], "cpu": cpu_model()}
 
     def evaluate(self, number: int, params: dict[str, Any]) -> tuple[float, dict]:
         results = [self.train_once(number, params, seed) for seed in self.seeds]
@@ -234,7 +247,8 @@ class Search:
                  "frames": sum(r["frames"] for r in results),
                  "train_s": round(sum(r["train_s"] for r in results), 1),
                  "wall_s": round(sum(r["wall_s"] for r in results), 1),
-                 "load1": round(max(r["load1"] for r in results), 2)}
+                 "load1": round(max(r["load1"] for r in results), 2),
+                 "cpu": results[0]["cpu"]}
         return value, attrs
 
     def finish(self, trial, params: dict[str, Any]) -> None:
@@ -319,7 +333,8 @@ def trials_table(study) -> pd.DataFrame:
         rows.append({"number": t.number, "state": t.state.name,
                      "objective": t.value if t.value is not None else math.nan,
                      **{k: t.user_attrs.get(k) for k in
-                        ("seeds", "lengths", "frames", "train_s", "wall_s", "load1")},
+                        ("seeds", "lengths", "frames", "train_s", "wall_s", "load1",
+                         "cpu")},
                      **{k: t.params.get(k) for k in SPACE}})
     return pd.DataFrame(rows)
 
@@ -372,7 +387,7 @@ def main(argv: Optional[Sequence[str]] = None) -> pd.DataFrame:
     search = Search(cfg)
     print(f"search: study {search.folder} ({search.finished()} trials finished), "
           f"{cfg.env}/{cfg.reward}, {cfg.frames:.3g} steps per trial and seed, seeds "
-          f"{cfg.seeds}, {cfg.jobs} at once, on {platform.processor() or platform.machine()}")
+          f"{cfg.seeds}, {cfg.jobs} at once, on {cpu_model()}")
     table = search.run()
     done = table[table["state"] == "COMPLETE"].sort_values("objective", ascending=False)
     print(done.head(5).to_string(index=False))
