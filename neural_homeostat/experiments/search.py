@@ -292,17 +292,27 @@ class Search:
         return len(self.study.get_trials(deepcopy=False, states=states))
 
     def run(self) -> pd.DataFrame:
+        """Finishes the trials an earlier call left RUNNING (resuming their runs),
+        then asks for new ones until the study holds ``trials`` finished ones; all
+        in one pool of ``jobs`` threads, one trial each."""
         left = self.study.get_trials(deepcopy=False,
                                      states=(self.optuna.trial.TrialState.RUNNING,))
-        self.running_here = 0
+        self.running_here = len(left)
+
+        def resume(frozen) -> None:
+            try:
+                self.finish(unfinished_trial(self.study, frozen), dict(frozen.params))
+            finally:
+                with self.lock:
+                    self.running_here -= 1
+
         with ThreadPoolExecutor(max_workers=self.cfg.jobs) as pool:
-            for t in left:  # unfinished by an earlier call: resume their runs
+            futures = []
+            for t in left:
                 print(f"search: resuming trial {t.number}")
-                pool.submit(self.finish, unfinished_trial(self.study, t), dict(t.params))
-        if self.stopped.is_set():
-            raise KeyboardInterrupt
-        with ThreadPoolExecutor(max_workers=self.cfg.jobs) as pool:
-            for f in [pool.submit(self.worker) for _ in range(self.cfg.jobs)]:
+                futures.append(pool.submit(resume, t))
+            futures += [pool.submit(self.worker) for _ in range(self.cfg.jobs)]
+            for f in futures:
                 f.result()
         if self.stopped.is_set():
             raise KeyboardInterrupt
@@ -388,7 +398,16 @@ def main(argv: Optional[Sequence[str]] = None) -> pd.DataFrame:
     print(f"search: study {search.folder} ({search.finished()} trials finished), "
           f"{cfg.env}/{cfg.reward}, {cfg.frames:.3g} steps per trial and seed, seeds "
           f"{cfg.seeds}, {cfg.jobs} at once, on {cpu_model()}")
-    table = search.run()
+    try:
+        table = search.run()
+    except KeyboardInterrupt:
+        running = search.study.get_trials(
+            deepcopy=False, states=(search.optuna.trial.TrialState.RUNNING,))
+        search.write()
+        print(f"\nsearch: interrupted; {search.finished()} trials finished, "
+              f"{len(running)} left running (their runs checkpointed); the same "
+              "command carries the study on", file=sys.stderr)
+        raise SystemExit(130) from None
     done = table[table["state"] == "COMPLETE"].sort_values("objective", ascending=False)
     print(done.head(5).to_string(index=False))
     print(f"trials: {search.folder / TRIALS}; figure: {search.folder / FIGURE}")
