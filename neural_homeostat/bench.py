@@ -216,8 +216,9 @@ def bench_paper_update(cfg: BenchConfig) -> dict[str, float]:
     env_fn = training.env_maker(tcfg)
     obs_dim, act_dim = training.env_sizes(env_fn)
     torch.manual_seed(cfg.seed)
-    learner = training.make_learner(tcfg.agent, obs_dim, act_dim, torch.device("cpu"))
     n_envs = int(tcfg.collector.num_envs)
+    learner = training.make_learner(tcfg.agent, obs_dim, act_dim, torch.device("cpu"),
+                                    n_envs)
     shape = (n_envs, cfg.paper_frames // n_envs)
     flags = {k: torch.zeros(*shape, 1, dtype=torch.bool)
              for k in ("done", "terminated", "truncated")}
