@@ -59,9 +59,13 @@ def main(cfg: DictConfig) -> dict:
 def resolve_resume(argv: list[str]) -> None:
     """Checks ``resume=`` before Hydra makes any directory, and accepts the run
     directory, its ``checkpoints/`` folder or its ``checkpoints/last.pt``: the argument
-    is rewritten to the run directory. Raises CheckpointError naming what is wrong."""
+    is rewritten to the run directory, written for Hydra's grammar. The directory may be
+    given as the shell hands it over (``resume=multirun/.../0_reward=shaped``, a space
+    in it: what ``runtime.interrupted`` prints, quoted with shlex) or in Hydra's own
+    syntax (escaped, or in quotes). Raises CheckpointError naming what is wrong."""
     from pathlib import Path
 
+    from neural_homeostat.cli import UsageError, hydra_unescape, hydra_value
     from neural_homeostat.training import checkpoint as ckpt
 
     for i, arg in enumerate(argv):
@@ -69,6 +73,10 @@ def resolve_resume(argv: list[str]) -> None:
         if key.lstrip("+") != "resume" or value in ("", "null", "None"):
             continue
         path = Path(value)
+        if not path.exists():  # not a path as given: maybe one in Hydra's syntax
+            path = Path(hydra_unescape(value))
+            if not path.exists():
+                path = Path(value)
         if path.is_file():
             if path.name != ckpt.LAST or path.parent.name != "checkpoints":
                 raise CheckpointError(f"resume={value}: a run continues from its "
@@ -79,7 +87,10 @@ def resolve_resume(argv: list[str]) -> None:
         if not (ckpt.checkpoint_dir(path) / ckpt.LAST).is_file():
             raise CheckpointError(f"no checkpoint at {ckpt.checkpoint_dir(path) / ckpt.LAST}"
                                   f" (resume={value})")
-        argv[i] = f"{key}={path}"
+        try:
+            argv[i] = f"{key}={hydra_value(str(path))}"
+        except UsageError as err:
+            raise CheckpointError(f"resume={value}: {err}") from None
 
 
 if __name__ == "__main__":

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import io
 import os
+import re
+import shlex
 import shutil
 import sys
 import time
@@ -97,6 +99,55 @@ def run_main(main, argv: Sequence[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     return 0
+
+
+# ------------------------------------------------------- Hydra's override grammar
+_HYDRA_ESCAPED = re.compile(r"[\\()\[\]{}:=, \t]")
+"""The characters Hydra's grammar wants escaped in an unquoted value."""
+
+
+def _parse_hydra_value(text: str) -> Any:
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    override = OverridesParser.create().parse_override(f"key={text}")
+    return None if override.is_sweep_override() else override.value()
+
+
+def hydra_value(value: str) -> str:
+    """``value`` written as a Hydra override's value that Hydra parses back to exactly
+    the string ``value``: special characters (``= , : ( ) [ ] { }``, spaces,
+    backslashes) escaped, or, where escaping is not enough (quotes, ``~``, ``#``,
+    non-ASCII letters; a value Hydra would read as a number, a bool or null), the
+    value in single quotes. ``resume=`` of a sweep job's directory
+    (``multirun/.../0_reward=shaped``) needs this. Raises :class:`UsageError` for the
+    rare value Hydra cannot be given at all."""
+    escaped = _HYDRA_ESCAPED.sub(lambda m: "\\" + m.group(0), value)
+    quoted = re.sub(r"(\\*)'", lambda m: m.group(1) * 2 + "\\'", value)
+    quoted = "'" + re.sub(r"(\\+)$", lambda m: m.group(1) * 2, quoted) + "'"
+    for candidate in (value, escaped, quoted):
+        try:
+            if _parse_hydra_value(candidate) == value:
+                return candidate
+        except Exception:  # Hydra's grammar errors  # pylint: disable=broad-except
+            continue
+    raise UsageError(f"{value!r} cannot be passed through Hydra's command line")
+
+
+def hydra_unescape(text: str) -> str:
+    """What Hydra reads from an override's value ``text`` (quotes and escapes
+    removed), as a string; ``text`` itself if it is not a plain value Hydra parses
+    (a sweep ``a,b``, a grammar error)."""
+    try:
+        value = _parse_hydra_value(text)
+    except Exception:  # pylint: disable=broad-except
+        return text
+    return text if value is None or isinstance(value, (list, dict)) else str(value)
+
+
+def resume_command(run_dir: str | os.PathLike) -> str:
+    """The command that continues the run in ``run_dir``, quoted for a POSIX shell;
+    ``train.py`` accepts the directory as the shell hands it over (see
+    :func:`hydra_value`)."""
+    return f"python train.py {shlex.quote(f'resume={run_dir}')}"
 
 
 _HYDRA_NOISE = ("Set the environment variable HYDRA_FULL_ERROR", "full_key:",

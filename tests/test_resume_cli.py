@@ -7,6 +7,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
+import shlex
 import shutil
 import signal
 import socket
@@ -160,6 +162,27 @@ def test_a_resume_a_launcher_runs_in_another_process_takes_the_lock_there(
 
 
 # ------------------------------------------------------------------------- resume
+@pytest.mark.parametrize("name", ["0_experiment=tiny,reward=shaped", "my run"],
+                         ids=["a sweep job's directory", "a space"])
+def test_the_command_a_ctrl_c_prints_resumes_the_run_when_pasted_into_bash(
+        tmp_path, interrupt_at, name):
+    from neural_homeostat.training import TrainingInterrupted, train
+    from neural_homeostat.training.timing import compose_config
+
+    run = tmp_path / "multirun" / "2026-12-17" / "16-00-36" / name
+    interrupt_at(1)
+    with pytest.raises(TrainingInterrupted) as stopped:
+        train(compose_config("experiment=tiny"), run)
+    command = re.search(r"`(python train\.py .*)`", str(stopped.value)).group(1)
+    done = subprocess.run(["bash", "-c", shlex.quote(sys.executable) + command[6:]],
+                          cwd=ROOT, env=_env(), capture_output=True, text=True,
+                          timeout=240)
+    assert done.returncode == 0, done.stderr[-2000:]
+    rows = (run / "metrics.csv").read_text().splitlines()[1:]
+    assert [r.split(",")[0] for r in rows] == ["1", "2"]
+    assert (run / "summary.json").is_file()
+
+
 def test_a_resume_that_asks_for_another_task_is_one_error_line_and_changes_nothing(
         finished_run):
     before = snapshot(finished_run)

@@ -30,7 +30,7 @@ import uuid
 from pathlib import Path
 from typing import Iterator, Sequence
 
-from neural_homeostat.cli import HYDRA_OWN_FILES, remove_if_fresh
+from neural_homeostat.cli import HYDRA_OWN_FILES, hydra_unescape, remove_if_fresh
 
 log = logging.getLogger(__name__)
 
@@ -295,9 +295,7 @@ def _override(argv: Sequence[str], key: str) -> str | None:
     for arg in argv:
         name, eq, value = arg.partition("=")
         if eq and name.lstrip("+") == key:
-            if len(value) > 1 and value[0] == value[-1] and value[0] in "'\"":
-                value = value[1:-1]
-            return value
+            return hydra_unescape(value)  # quotes and escapes as Hydra reads them
     return None
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import torch
 
+from neural_homeostat.cli import resume_command
 from neural_homeostat.training import checkpoint as ckpt
 
 _DEFAULT_THREADS = torch.get_num_threads()
@@ -24,7 +25,7 @@ def interrupted(run_dir: Path, iteration: int) -> TrainingInterrupted:
     return TrainingInterrupted(
         f"interrupted during iteration {iteration + 1}; the checkpoint of iteration "
         f"{iteration} is {ckpt.checkpoint_dir(run_dir) / ckpt.LAST}; continue with "
-        f"`python train.py resume={run_dir}`")
+        f"`{resume_command(run_dir)}`")
 
 
 @contextlib.contextmanager
