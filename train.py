@@ -31,6 +31,7 @@ from neural_homeostat.cli import (hydra_job_started, remove_if_fresh,  # noqa: E
 from neural_homeostat.training import (CheckpointError, ConfigError,  # noqa: E402
                                        RunDirError, TrainingInterrupted,
                                        register_configs, train)
+from neural_homeostat.training.progress_report import stop, sweep_job  # noqa: E402
 from neural_homeostat.training.run_dir import claim_command_line  # noqa: E402
 
 register_configs()
@@ -41,19 +42,22 @@ def main(cfg: DictConfig) -> dict:
     hydra_job_started()
     hydra_cfg = HydraConfig.get()
     run_dir = hydra_cfg.runtime.output_dir  # a resumed run's: <run>/resumed/<time>
+    job = sweep_job(hydra_cfg)  # None outside a sweep
     try:
-        return train(cfg, run_dir=run_dir, overrides=list(hydra_cfg.overrides.task))
+        return train(cfg, run_dir=run_dir, overrides=list(hydra_cfg.overrides.task),
+                     job=job)
     except (ConfigError, CheckpointError, RunDirError) as err:
         logging.shutdown()  # a failed start leaves no directory of its own behind
         remove_if_fresh(run_dir)
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
+    # A Ctrl-C: the message goes to stderr (a pipe that is gone, `| tee` stopped by
+    # the same Ctrl-C, is no error) and train.log; SystemExit, not an Exception, so
+    # that Hydra's launcher starts no further job of a sweep.
     except TrainingInterrupted as err:
-        print(f"\n{err}", file=sys.stderr)
-        sys.exit(130)
+        stop(str(err), job)
     except KeyboardInterrupt:  # before the first iteration, or a second Ctrl-C
-        print("\ninterrupted", file=sys.stderr)
-        sys.exit(130)
+        stop("interrupted", job)
 
 
 def resolve_resume(argv: list[str]) -> None:

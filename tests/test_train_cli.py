@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -37,6 +40,98 @@ def test_a_four_reward_multirun_completes_with_the_basic_launcher(tmp_path):
         assert (run / "checkpoints" / "last.pt").is_file()
         assert (run / "config.yaml").is_file() and (run / ".hydra").is_dir()
     assert rewards == {"shaped", "biased", "homeo", "cartpole"}
+
+
+def start_train(*args: str) -> subprocess.Popen:
+    """``train.py`` in the background, its stdout and stderr into one pipe."""
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
+           "HYDRA_FULL_ERROR": "0"}
+    return subprocess.Popen([sys.executable, str(ROOT / "train.py"), *args], cwd=ROOT,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+
+
+def wait_for_a_row(process: subprocess.Popen, pattern: Path, timeout: float = 180):
+    """Waits until a ``metrics.csv`` matching ``pattern`` holds an iteration's row."""
+    deadline = time.monotonic() + timeout
+    while True:
+        for path in pattern.parent.glob(pattern.name):
+            if (path / "metrics.csv").is_file() and len(
+                    (path / "metrics.csv").read_text().splitlines()) > 1:
+                return path
+        assert process.poll() is None, "train.py ended before its first row"
+        assert time.monotonic() < deadline, "train.py wrote no row"
+        time.sleep(0.2)
+
+
+@pytest.mark.parametrize("reader_gone", [False, True],
+                         ids=["stdout a pipe", "stdout a pipe whose reader is gone"])
+def test_one_ctrl_c_stops_a_whole_sweep_and_says_what_to_resume_in_train_log(
+        tmp_path, reader_gone):
+    sweep = tmp_path / "sweep"
+    process = start_train("-m", "experiment=tiny", "iterations=40", "reward=shaped,homeo",
+                          f"hydra.sweep.dir={sweep}")
+    try:
+        first = wait_for_a_row(process, sweep / "0_*")
+        if reader_gone:  # `... | tee log`, whose tee the same Ctrl-C stopped
+            process.stdout.close()
+        process.send_signal(signal.SIGINT)
+        output = "" if reader_gone else process.communicate(timeout=120)[0]
+        process.wait(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == 130, output[-2000:]
+    assert not list(sweep.glob("1_*"))  # the next job never started
+    log = (first / "train.log").read_text()
+    for text in (log, *([] if reader_gone else [output])):
+        assert "interrupted during iteration" in text
+        assert "the sweep stopped in job 1 of 2; no further job starts" in text
+        assert "python train.py experiment=tiny iterations=40 reward=homeo" in text
+
+
+def test_a_ctrl_c_message_of_a_single_run_reaches_its_train_log(tmp_path):
+    run = tmp_path / "run"
+    process = start_train("experiment=tiny", "iterations=40", f"hydra.run.dir={run}")
+    try:
+        wait_for_a_row(process, run)
+        process.send_signal(signal.SIGINT)
+        output = process.communicate(timeout=120)[0]
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == 130, output[-2000:]
+    log = (run / "train.log").read_text()
+    assert "interrupted during iteration" in log
+    assert f"continue with `python train.py resume={run}`" in log
+
+
+def test_a_sweeps_plan_and_log_lines_say_which_job_of_how_many_they_belong_to(
+        tmp_path):
+    done = run_train("-m", "experiment=tiny", "iterations=1", "reward=shaped,homeo",
+                     f"hydra.sweep.dir={tmp_path / 'sweep'}")
+    assert done.returncode == 0, done.stderr[-2000:]
+    lines = [line.split(" - ", 1)[-1] for line in done.stdout.splitlines()]
+    assert any(line.startswith("plan: trp/homeo, job 2 of 2: 1 iterations") for line in lines)
+    assert any(line.startswith("job 2 of 2: iteration 1/1  frames 256") for line in lines)
+
+
+def test_the_summary_after_a_run_is_in_train_log_and_its_figures_command_works(
+        tmp_path):
+    run = tmp_path / "my run"
+    done = run_train("experiment=tiny", f"hydra.run.dir={run}")
+    assert done.returncode == 0, done.stderr[-2000:]
+    log = (run / "train.log").read_text()
+    assert "done: trp/shaped seed 0: 2 iterations, 512 frames" in log
+    assert f"run directory: {run}" in log
+    command = next(line.split(" - ", 1)[1].strip() for line in log.splitlines()
+                   if "experiments.figures" in line)
+    shown = subprocess.run(["bash", "-c", shlex.quote(sys.executable) + command[6:]],
+                           cwd=tmp_path, capture_output=True, text=True, timeout=240)
+    assert shown.returncode == 0, shown.stderr[-2000:]
+    assert (run / "figures" / "trp_iterations.png").is_file()
 
 
 def test_a_misspelt_key_fails_at_start_up_naming_it(tmp_path):

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import logging
-import sys
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -31,7 +30,6 @@ from typing import Any, Sequence
 import torch
 from omegaconf import DictConfig
 from torchrl.envs import EnvBase
-from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from neural_homeostat.training import factories
@@ -40,6 +38,8 @@ from neural_homeostat.training.evaluate import EvalResult, evaluate, nan_metrics
 from neural_homeostat.training.loggers import RunLogger, make_loggers
 from neural_homeostat.training.metrics import (batch_episodes, batch_metrics, columns,
                                                eval_keys)
+from neural_homeostat.training.progress_report import (Job, ProgressReport, log_lines,
+                                                       plan_lines, summary_lines)
 from neural_homeostat.training.run_dir import locked, write_text_atomic
 from neural_homeostat.training.run_state import (CONFIG_FILE, Progress, begin, container,
                                                  flat, open_run, report_line,
@@ -57,7 +57,7 @@ SUMMARY_FILE = "summary.json"
 
 
 def train(cfg: DictConfig, run_dir: str | Path | None = None,
-          overrides: Sequence[str] = ()) -> dict[str, Any]:
+          overrides: Sequence[str] = (), job: Job | None = None) -> dict[str, Any]:
     """Runs one training run, or continues one (``cfg.resume``); returns the summary.
 
     The run holds its directory's lock throughout (:mod:`~neural_homeostat.training.
@@ -69,6 +69,8 @@ def train(cfg: DictConfig, run_dir: str | Path | None = None,
       run_dir: where a new run writes (a resumed run writes in its own directory).
       overrides: the command line's overrides (Hydra's ``overrides.task``); a resumed
         run names those it ignores, and refuses another task.
+      job: where the run stands in a sweep, for what the run prints
+        (:func:`~neural_homeostat.training.progress_report.sweep_job`).
 
     Raises:
       ConfigError: a value the run cannot use.
@@ -79,11 +81,13 @@ def train(cfg: DictConfig, run_dir: str | Path | None = None,
     run_dir = run_directory(cfg, run_dir)
     with locked(run_dir):
         cfg, state = open_run(cfg, run_dir, overrides)
-        return _run(cfg, run_dir, state)
+        return _run(cfg, run_dir, state, job)
 
 
-def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[str, Any]:
+def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
+         job: Job | None = None) -> dict[str, Any]:
     """:func:`train` once its directory is locked and its checkpoint read."""
+    started = time.monotonic()
     validate(cfg)
     device = factories.pick_device(cfg.device)
     task = task_config(cfg.env)
@@ -97,6 +101,8 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[s
     if progress.iteration >= cfg.iterations:
         return finish(cfg, run_dir, progress, learner, env_root, task, device)
     start = progress.iteration
+    title = f"{task.name}/{cfg.reward.name}"
+    log_lines(plan_lines(cfg, title, start, torch.cuda.is_available(), job))
     seeds = {"seed": int(cfg.seed), "env_root": int(env_root),
              "train_env": derive_seed(env_root, Stream.TRAIN_ENV, start)}
 
@@ -116,43 +122,42 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[s
         restore_collector(collector, state, cfg)
     eval_env = make_eval_env(cfg, env_root)
 
-    show = bool(cfg.progress) and sys.stderr.isatty()
-    bar = tqdm(total=cfg.iterations, initial=start, disable=not show, unit="it",
-               dynamic_ncols=True, desc=f"{task.name}/{cfg.reward.name}")
+    report = ProgressReport(cfg, title, start, job)
+    watched = report.collector(collector)  # tells the bar when collection ends
     result: EvalResult | None = None
     saved = progress.iteration  # the iteration whose checkpoint is on disk
     with watch_ctrl_c() as ctrl_c:
         try:
             with logging_redirect_tqdm():
                 for k in range(start, cfg.iterations):
-                    row = iterate(k, cfg, collector, learner, progress, env_root, task)
+                    row = iterate(k, cfg, watched, learner, progress, env_root, task)
                     done = progress.iteration
                     if done % cfg.eval.interval == 0 or done == cfg.iterations:
-                        result = test_runs(done, cfg, eval_env, learner, env_root, task,
-                                           device)
+                        with report.evaluation():
+                            result = test_runs(done, cfg, eval_env, learner, env_root,
+                                               task, device)
                         row.update(result.metrics())
                     # The row and its checkpoint go together: a Ctrl-C waits for both.
                     with ctrl_c.held():
                         logger.log(row)
                         save(run_dir, progress, learner, cfg, seeds, collector)
                         saved = progress.iteration
-                    bar.set_postfix(fps=f"{row['train/fps']:.0f}",
-                                    ep_len=f"{progress.recent_length:.0f}", refresh=False)
-                    bar.update(1)
-                    if not show:
-                        log.info(report_line(row, progress, cfg.iterations))
+                    report.iteration_done(row, progress,
+                                          report_line(row, progress, cfg.iterations))
         except BaseException as err:
             if not (isinstance(err, KeyboardInterrupt) or ctrl_c.is_set()):
                 raise
             raise interrupted(run_dir, saved) from None
         finally:
-            bar.close()
+            report.close()
             logger.close()
             collector.shutdown(raise_on_error=False)
             eval_env.close(raise_if_closed=False)
 
     out = summary(cfg, task.name, progress, result)
     write_text_atomic(run_dir / SUMMARY_FILE, json.dumps(out, indent=2))
+    log_lines(summary_lines(out, run_dir, cfg, time.monotonic() - started, job,
+                            resumed=resuming))
     return out
 
 

@@ -259,12 +259,17 @@ def summary(cfg: DictConfig, task_name: str, progress: Progress,
     }
 
 
+def _length(value: float) -> str:
+    """A mean episode length: ``-`` until an episode has ended (NaN)."""
+    return "-" if math.isnan(value) else f"{value:.0f}"
+
+
 def report_line(row: dict[str, Any], progress: Progress, iterations: int) -> str:
     """One log line per iteration (when there is no progress bar)."""
     line = (f"iteration {progress.iteration}/{iterations}  frames {progress.frames}  "
             f"fps {row['train/fps']:.0f}  collect {row['train/time_collect_s']:.1f}s  "
             f"update {row['train/time_update_s']:.1f}s  ep_len "
-            f"{progress.recent_length:.0f}  deaths {progress.counters.deaths}")
+            f"{_length(progress.recent_length)}  deaths {progress.counters.deaths}")
     if not math.isnan(row["eval/length_mean"]):
         line += f"  eval length {row['eval/length_mean']:.0f}"
     return line
