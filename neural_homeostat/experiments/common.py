@@ -80,8 +80,13 @@ class Stopwatch:
 
 
 def write_command(out: Path, name: str, cfg: Any, wall_s: float,
-                  agents: Iterable[Any] = (), **extra: Any) -> Path:
-    """Writes ``command.json``: what ran, on which agents, and how long it took."""
+                  agents: Iterable[Any] = (), keep_unchanged: bool = False,
+                  **extra: Any) -> Path:
+    """Writes ``command.json``: what ran, on which agents, and how long it took.
+
+    ``keep_unchanged``: the command's outputs came out as they were, so a
+    ``command.json`` that says the same apart from the wall time is left as it is (a
+    command rerun on unchanged inputs leaves a git tree clean)."""
     from neural_homeostat import __version__
     payload = {
         "command": f"python -m neural_homeostat.experiments.{name}",
@@ -92,7 +97,20 @@ def write_command(out: Path, name: str, cfg: Any, wall_s: float,
         "wall_time_s": round(float(wall_s), 3),
         **extra,
     }
-    return write_json(out / COMMAND_FILE, payload)
+    path = out / COMMAND_FILE
+    if keep_unchanged and path.is_file():
+        try:
+            stored = read_json(path)
+        except (OSError, ValueError):
+            stored = None
+        if isinstance(stored, dict) and _without_wall_time(stored) == _without_wall_time(
+                _jsonable(payload)):
+            return path
+    return write_json(path, payload)
+
+
+def _without_wall_time(payload: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in payload.items() if k != "wall_time_s"}
 
 
 def progress(total: int, desc: str, enabled: bool = True, unit: str = "step") -> tqdm:

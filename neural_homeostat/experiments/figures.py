@@ -24,6 +24,9 @@ a non-default climate is appended, e.g. ``thermal-sunny``):
 and into ``table`` (default ``<results>``) the results table (:mod:`.table`):
 ``table.md`` (for the README), ``table.csv`` (the same rows at full precision) and
 ``table_runs.csv`` (each run at its final evaluation, with its manifest entry).
+
+Run on unchanged inputs it writes the same bytes, and leaves ``command.json`` (whose
+wall time would differ) as it was: a git tree with committed figures stays clean.
 """
 
 from __future__ import annotations
@@ -117,6 +120,10 @@ def _draw(runs: Sequence[Run], random_episodes: pd.DataFrame | None,
     return paths
 
 
+def _contents(paths: Sequence[Path]) -> dict[Path, bytes]:
+    return {p: p.read_bytes() for p in paths if p.is_file()}
+
+
 def figures(cfg: FiguresConfig) -> dict[str, Any]:
     """Reads ``cfg.results``, draws the figures and writes the tables.
 
@@ -159,15 +166,18 @@ def figures(cfg: FiguresConfig) -> dict[str, Any]:
     summary = table.results_table(runs, random_episodes, per_run)
     common.prepare_out(out)
     common.prepare_out(table_dir)
-    drawn = _draw(runs, random_episodes, out)
     written = [table_dir / results.TABLE_MD, table_dir / results.TABLE_CSV,
                table_dir / results.TABLE_RUNS_CSV]
+    before = _contents([*out.glob("*.png"), *written])
+    drawn = _draw(runs, random_episodes, out)
     written[0].write_text(table.markdown_document(summary, per_run,
                                                   _episodes_per_eval(runs)))
     summary.to_csv(written[1], index=False)
     per_run.to_csv(written[2], index=False)
-    common.write_command(out, "figures", cfg, clock.seconds, runs_used=len(runs),
-                         runs_skipped=len(skipped))
+    unchanged = _contents([*drawn, *written]) == {p: before.get(p) for p in
+                                                   [*drawn, *written]}
+    common.write_command(out, "figures", cfg, clock.seconds, keep_unchanged=unchanged,
+                         runs_used=len(runs), runs_skipped=len(skipped))
     return {"figures": drawn, "tables": written, "table": summary, "runs": per_run,
             "skipped": skipped, "warnings": warnings}
 

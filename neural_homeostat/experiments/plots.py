@@ -27,6 +27,12 @@ KIND_COLOURS = {"blue": "tab:blue", "red": "tab:red", "green": "tab:green",
 REWARD_COLOURS = {"shaped": "tab:red", "homeo": "tab:blue", "biased": "tab:green",
                   "cartpole": "tab:purple", "food": "tab:orange"}
 """Colour of each reward definition in the sweep figure."""
+REWARD_STYLES = {"shaped": ("-", "o"), "homeo": ("--", "s"), "biased": (":", "^"),
+                 "cartpole": ("-.", "D"), "food": ((0, (5, 1, 1, 1, 1, 1)), "v")}
+"""Line style and marker of each reward definition: curves that coincide (the deaths
+of homeo, biased and cartpole on TRP) stay apart by their dashes and markers."""
+_STYLE_CYCLE = (("-", "o"), ("--", "s"), (":", "^"), ("-.", "D"),
+                ((0, (5, 1, 1, 1, 1, 1)), "v"), ((0, (1, 3)), "P"))
 END_COLOURS = {"death": "tab:red", "physics": "tab:orange", "cap": "tab:green"}
 _CYCLE = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown",
           "tab:pink", "tab:olive", "tab:cyan")
@@ -117,28 +123,54 @@ def _group_colours(groups: list[str]) -> dict[str, str]:
             for i, (g, r) in enumerate(zip(groups, rewards))}
 
 
+def _group_styles(groups: list[str]) -> dict[str, tuple[Any, str]]:
+    """A line style and a marker per group: the reward's own when every group is a
+    different reward, else one of a cycle."""
+    rewards = [g.split("/")[-1] for g in groups]
+    by_reward = len(set(rewards)) == len(rewards)
+    return {g: (REWARD_STYLES.get(r, _STYLE_CYCLE[i % len(_STYLE_CYCLE)]) if by_reward
+                else _STYLE_CYCLE[i % len(_STYLE_CYCLE)])
+            for i, (g, r) in enumerate(zip(groups, rewards))}
+
+
+def _mean_markers(n: int, index: int, groups: int) -> dict[str, Any]:
+    """Markers on a mean curve of ``n`` points: about ten, each group's shifted so
+    that the markers of coinciding curves fall on different points."""
+    if n == 1:
+        return {"marker_size": 5}
+    step = max(1, n // 10)
+    return {"markevery": (min(n - 1, index * step // max(groups, 1)), step),
+            "marker_size": 5}
+
+
 def curve_panel(ax, curves: pd.DataFrame, column: str, x: str = "iteration") -> None:
     """One panel of training curves: a thin line per run (seed) and, per group, a
     thick line for the mean over the runs that logged that iteration.
 
-    ``curves`` is :func:`neural_homeostat.experiments.runs.curves`' table; ``x`` is
-    ``iteration`` or ``frames`` (the mean curve sits at the runs' mean frames).
+    Each group has its colour, line style and marker (:data:`REWARD_STYLES`), so that
+    curves lying on top of each other stay distinguishable. ``curves`` is
+    :func:`neural_homeostat.experiments.runs.curves`' table; ``x`` is ``iteration``
+    or ``frames`` (the mean curve sits at the runs' mean frames).
     """
     groups = sorted(curves["group"].astype(str).unique())
     colours = _group_colours(groups)
-    for group in groups:
+    styles = _group_styles(groups)
+    for index, group in enumerate(groups):
         g = curves[curves["group"].astype(str) == group]
         colour = colours[group]
+        dashes, marker = styles[group]
         for _, r in g.groupby("run"):
             rr = r[[x, column]].dropna()
-            ax.plot(rr[x], rr[column], color=colour, lw=0.8, alpha=0.35,
+            ax.plot(rr[x], rr[column], color=colour, lw=0.8, alpha=0.35, ls=dashes,
                     **_marker(len(rr)))
         valid = g.dropna(subset=[x, column])
         mean = valid.assign(_x=valid[x]).groupby("iteration")[["_x", column]].mean()
         n_runs = g["run"].nunique()
-        ax.plot(mean["_x"], mean[column], color=colour, lw=2.4,
-                label=f"{group} ({n_runs} run{'s' if n_runs > 1 else ''})",
-                **_marker(len(mean)))
+        markers = _mean_markers(len(mean), index, len(groups))
+        ax.plot(mean["_x"], mean[column], color=colour, lw=2.0, ls=dashes,
+                marker=marker, markersize=markers.pop("marker_size"),
+                markeredgecolor="white", markeredgewidth=0.6, **markers,
+                label=f"{group} ({n_runs} run{'s' if n_runs > 1 else ''})")
     ax.set_xlabel(X_LABELS[x])
     if x == "iteration":
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
@@ -339,7 +371,8 @@ def perturbation_figure(data: Mapping[str, Any], window: int = 200) -> Figure:
     return fig
 
 
-__all__ = ["END_COLOURS", "KIND_COLOURS", "REWARD_COLOURS", "X_LABELS", "curve_panel",
+__all__ = ["END_COLOURS", "KIND_COLOURS", "REWARD_COLOURS", "REWARD_STYLES", "X_LABELS",
+           "curve_panel",
            "eval_figure", "perturbation_figure", "save", "smooth", "sweep_figure",
            "thermal_clamping_figure", "trace_figure", "training_figure",
            "trp_clamping_figure"]

@@ -338,3 +338,30 @@ def test_readme_shows_the_committed_table_row_for_row():
     start = readme.index(rows[0])  # ValueError: README's Results table has another header
     assert readme[start:start + len(rows)] == rows, (
         "README's Results table differs from results/table.md; paste the new table")
+
+
+def test_coinciding_curves_of_different_rewards_differ_in_line_style_and_marker():
+    from matplotlib.figure import Figure
+
+    from neural_homeostat.experiments import plots
+
+    iterations = np.arange(1, 31)
+    curves = pd.concat([pd.DataFrame({
+        "group": reward, "run": f"trp_{reward}_0", "iteration": iterations,
+        "frames": iterations * 100, "deaths_cumulative": iterations * 4.0})
+        for reward in ("biased", "cartpole", "homeo")])  # three identical curves
+    ax = Figure().subplots()
+    plots.curve_panel(ax, curves, "deaths_cumulative")
+    means = [line for line in ax.get_lines() if not line.get_label().startswith("_")]
+    assert len(means) == 3
+    assert len({(str(m.get_linestyle()), m.get_marker()) for m in means}) == 3
+    assert all(m.get_marker() not in (None, "None", "") for m in means)
+    assert len({str(m.get_markevery()) for m in means}) == 3  # markers on other points
+
+
+def test_redrawing_unchanged_results_leaves_every_file_as_it_was(tmp_path):
+    root = _make_results(tmp_path / "results")
+    figures.figures(figures.FiguresConfig(results=str(root)))
+    before = _files(root)
+    figures.figures(figures.FiguresConfig(results=str(root)))
+    assert _files(root) == before  # command.json too, whose wall time would differ
