@@ -99,7 +99,9 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
     learner = factories.make_learner(cfg.agent, obs_dim, action_dim, device)
     progress = begin(cfg, run_dir, state, learner)
     if progress.iteration >= cfg.iterations:
-        return finish(cfg, run_dir, progress, learner, env_root, task, device)
+        out = finish(cfg, run_dir, progress, learner, env_root, task, device)
+        log_lines(summary_lines(out, run_dir, cfg, None, job))
+        return out
     start = progress.iteration
     title = f"{task.name}/{cfg.reward.name}"
     log_lines(plan_lines(cfg, title, start, torch.cuda.is_available(), job))

@@ -174,10 +174,13 @@ def _silence_broken_pipes() -> None:
 
 def tell(message: str) -> None:
     """Prints ``message`` on stderr; a closed pipe is not an error."""
-    try:
-        sys.stdout.flush()
-        print(message, file=sys.stderr, flush=True)
-    except (OSError, ValueError):
+    broken = False
+    for write in (sys.stdout.flush, lambda: print(message, file=sys.stderr, flush=True)):
+        try:
+            write()
+        except (OSError, ValueError):
+            broken = True
+    if broken:
         _silence_broken_pipes()
 
 

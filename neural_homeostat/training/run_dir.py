@@ -25,6 +25,7 @@ import dataclasses
 import fcntl
 import logging
 import os
+import shlex
 import socket
 import uuid
 from pathlib import Path
@@ -230,8 +231,8 @@ def _taken_message(what: str, path: Path, names: list[str], resuming: bool) -> s
         return (f"{held}; a resumed run keeps Hydra's files in <run>/resumed/: leave "
                 f"hydra.run.dir out, or name a new directory")
     if _has_checkpoint(path):
-        return (f"{held} (a run); continue it with resume={path}, or choose another "
-                f"directory")
+        return (f"{held} (a run); continue it with {shlex.quote(f'resume={path}')}, or "
+                f"choose another directory")
     return (f"{held}; a new run needs a new or empty directory (remove it, or choose "
             f"another)")
 
