@@ -3,7 +3,7 @@
 # serves as the groups' options (Hydra's ConfigStore); `python train.py --cfg job`
 # prints them all. This file picks the options; experiment/ overlays set a run's scale.
 #   python train.py                              the paper's protocol (experiment=paper)
-#   python train.py experiment=quick             the same pipeline in ~10 minutes
+#   python train.py experiment=quick             the same pipeline in minutes (README)
 #   python train.py -m reward=shaped,biased,homeo,cartpole
 #   python train.py env=thermal env.nutrient_decay=0.0003 reward.beta1=10
 defaults:
@@ -12,7 +12,7 @@ defaults:
   - reward: shaped           # shaped, homeo, biased, cartpole or food (SPEC 4)
   - agent: ppo
   - _self_
-  - experiment: paper        # the scale of the run: paper, quick or tiny
+  - experiment: paper        # the scale of the run: paper, cpu, gpu, quick or tiny
 
 hydra:
   run:
