@@ -123,3 +123,22 @@ def test_after_a_run_a_summary_gives_its_numbers_and_how_to_look_at_it(
     assert (f"python -m neural_homeostat.rollout task=trp reward=shaped policy=checkpoint "
             f"{q(f'checkpoint={run}')}") in text
     assert "tensorboard" not in text  # not asked for
+
+
+def test_the_summary_names_the_tensorboard_command_when_tensorboard_is_on(
+        compose_config, tmp_path):
+    from neural_homeostat.training.progress_report import summary_lines
+
+    out = {"task": "trp", "reward": "shaped", "seed": 0, "iteration": 2, "frames": 512,
+           "eval": {}, "episodes": [], "train": {}}
+    lines = summary_lines(out, tmp_path, compose_config("logger.tensorboard=true"), 1.0)
+    assert f"  tensorboard --logdir {tmp_path / 'tensorboard'}" in lines
+
+
+def test_resuming_a_finished_run_prints_its_summary_again(compose_config, tmp_path,
+                                                          caplog):
+    train(compose_config(), tmp_path)
+    with caplog.at_level(logging.INFO, logger=ITERATION_LOG):
+        train(compose_config(f"resume={tmp_path}"), tmp_path)
+    assert "has completed all 2 iterations" in caplog.text
+    assert "done: trp/shaped seed 0: 2 iterations, 512 frames" in caplog.text
