@@ -1,6 +1,6 @@
 """Train a homeostatic PPO agent: ``python train.py [group=option ...] [key=value ...]``.
 
-    python train.py experiment=quick                   # about 10 minutes on a laptop
+    python train.py experiment=quick                   # 5-8 minutes on 2 cores (README)
     python train.py -m reward=shaped,biased,homeo,cartpole
     python train.py resume=runs/2025-01-01/12-00-00_trp_shaped
 
@@ -31,6 +31,7 @@ from neural_homeostat.cli import (hydra_job_started, remove_if_fresh,  # noqa: E
 from neural_homeostat.training import (CheckpointError, ConfigError,  # noqa: E402
                                        RunDirError, TrainingInterrupted,
                                        register_configs, train)
+from neural_homeostat.training.progress_report import stop, sweep_job  # noqa: E402
 from neural_homeostat.training.run_dir import claim_command_line  # noqa: E402
 
 register_configs()
@@ -41,27 +42,34 @@ def main(cfg: DictConfig) -> dict:
     hydra_job_started()
     hydra_cfg = HydraConfig.get()
     run_dir = hydra_cfg.runtime.output_dir  # a resumed run's: <run>/resumed/<time>
+    job = sweep_job(hydra_cfg)  # None outside a sweep
     try:
-        return train(cfg, run_dir=run_dir, overrides=list(hydra_cfg.overrides.task))
+        return train(cfg, run_dir=run_dir, overrides=list(hydra_cfg.overrides.task),
+                     job=job)
     except (ConfigError, CheckpointError, RunDirError) as err:
         logging.shutdown()  # a failed start leaves no directory of its own behind
         remove_if_fresh(run_dir)
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
+    # A Ctrl-C: the message goes to stderr (a pipe that is gone, `| tee` stopped by
+    # the same Ctrl-C, is no error) and train.log; SystemExit, not an Exception, so
+    # that Hydra's launcher starts no further job of a sweep.
     except TrainingInterrupted as err:
-        print(f"\n{err}", file=sys.stderr)
-        sys.exit(130)
+        stop(str(err), job)
     except KeyboardInterrupt:  # before the first iteration, or a second Ctrl-C
-        print("\ninterrupted", file=sys.stderr)
-        sys.exit(130)
+        stop("interrupted", job)
 
 
 def resolve_resume(argv: list[str]) -> None:
     """Checks ``resume=`` before Hydra makes any directory, and accepts the run
     directory, its ``checkpoints/`` folder or its ``checkpoints/last.pt``: the argument
-    is rewritten to the run directory. Raises CheckpointError naming what is wrong."""
+    is rewritten to the run directory, written for Hydra's grammar. The directory may be
+    given as the shell hands it over (``resume=multirun/.../0_reward=shaped``, a space
+    in it: what ``runtime.interrupted`` prints, quoted with shlex) or in Hydra's own
+    syntax (escaped, or in quotes). Raises CheckpointError naming what is wrong."""
     from pathlib import Path
 
+    from neural_homeostat.cli import UsageError, hydra_unescape, hydra_value
     from neural_homeostat.training import checkpoint as ckpt
 
     for i, arg in enumerate(argv):
@@ -69,6 +77,10 @@ def resolve_resume(argv: list[str]) -> None:
         if key.lstrip("+") != "resume" or value in ("", "null", "None"):
             continue
         path = Path(value)
+        if not path.exists():  # not a path as given: maybe one in Hydra's syntax
+            path = Path(hydra_unescape(value))
+            if not path.exists():
+                path = Path(value)
         if path.is_file():
             if path.name != ckpt.LAST or path.parent.name != "checkpoints":
                 raise CheckpointError(f"resume={value}: a run continues from its "
@@ -79,7 +91,10 @@ def resolve_resume(argv: list[str]) -> None:
         if not (ckpt.checkpoint_dir(path) / ckpt.LAST).is_file():
             raise CheckpointError(f"no checkpoint at {ckpt.checkpoint_dir(path) / ckpt.LAST}"
                                   f" (resume={value})")
-        argv[i] = f"{key}={path}"
+        try:
+            argv[i] = f"{key}={hydra_value(str(path))}"
+        except UsageError as err:
+            raise CheckpointError(f"resume={value}: {err}") from None
 
 
 if __name__ == "__main__":

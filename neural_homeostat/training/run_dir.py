@@ -25,12 +25,13 @@ import dataclasses
 import fcntl
 import logging
 import os
+import shlex
 import socket
 import uuid
 from pathlib import Path
 from typing import Iterator, Sequence
 
-from neural_homeostat.cli import HYDRA_OWN_FILES, remove_if_fresh
+from neural_homeostat.cli import HYDRA_OWN_FILES, hydra_unescape, remove_if_fresh
 
 log = logging.getLogger(__name__)
 
@@ -230,8 +231,8 @@ def _taken_message(what: str, path: Path, names: list[str], resuming: bool) -> s
         return (f"{held}; a resumed run keeps Hydra's files in <run>/resumed/: leave "
                 f"hydra.run.dir out, or name a new directory")
     if _has_checkpoint(path):
-        return (f"{held} (a run); continue it with resume={path}, or choose another "
-                f"directory")
+        return (f"{held} (a run); continue it with {shlex.quote(f'resume={path}')}, or "
+                f"choose another directory")
     return (f"{held}; a new run needs a new or empty directory (remove it, or choose "
             f"another)")
 
@@ -295,9 +296,7 @@ def _override(argv: Sequence[str], key: str) -> str | None:
     for arg in argv:
         name, eq, value = arg.partition("=")
         if eq and name.lstrip("+") == key:
-            if len(value) > 1 and value[0] == value[-1] and value[0] in "'\"":
-                value = value[1:-1]
-            return value
+            return hydra_unescape(value)  # quotes and escapes as Hydra reads them
     return None
 
 
