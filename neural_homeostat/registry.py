@@ -17,7 +17,7 @@ from typing import Any, Callable
 from dm_control import composer
 
 from neural_homeostat.composer.tasks.config import (PhysicsConfig, ThermalConfig,
-                                                    TRP3Config, TRPConfig)
+                                                    TRP3Config, TRPConfig, check_values)
 from neural_homeostat.homeostasis.bodies import Body
 from neural_homeostat.homeostasis.rewards import RewardConfig
 
@@ -83,26 +83,23 @@ def _check_type(owner: str, field: dataclasses.Field, value: Any) -> None:
 _owner_types: dict[str, type] = {}
 
 
-def validate_config(config: Any) -> None:
-    """Checks every field's type and the obvious ranges; raises one clear message."""
+def validate_config(config: Any, prefix: str = "") -> None:
+    """Checks every field's type, then its value: the rule it declares, finite for a
+    float (:func:`~neural_homeostat.composer.tasks.config.check_values`), and the
+    class's rules between fields. Raises one clear message naming the field, as
+    ``prefix`` + its name (``train.py`` passes ``"env."``)."""
+    _check_types(config)
+    check_values(config, prefix)
+
+
+def _check_types(config: Any) -> None:
     cls = type(config)
     _owner_types[cls.__name__] = cls
     for field in dataclasses.fields(config):
         value = getattr(config, field.name)
         _check_type(cls.__name__, field, value)
         if dataclasses.is_dataclass(value):
-            validate_config(value)
-    for name in ("n_blue", "n_red", "n_green", "n_food"):
-        if hasattr(config, name) and getattr(config, name) < 0:
-            raise ValueError(f"{name} must be >= 0, got {getattr(config, name)}")
-    for name in ("sensor_range", "eat_radius", "lattice_spacing", "wall_distance",
-                 "viability_bound", "timestep"):
-        if hasattr(config, name) and not getattr(config, name) > 0:
-            raise ValueError(f"{name} must be > 0, got {getattr(config, name)}")
-    if hasattr(config, "sensor_bins") and config.sensor_bins < 1:
-        raise ValueError(f"sensor_bins must be >= 1, got {config.sensor_bins}")
-    if hasattr(config, "substeps") and config.substeps < 1:
-        raise ValueError(f"substeps must be >= 1, got {config.substeps}")
+            _check_types(value)
 
 
 def make_config(name: str, **overrides: Any):

@@ -29,6 +29,8 @@ CASES = [
     ("rollout", ["out=."], "folder"),
     ("rollout", ["nonsense"], "key=value"),
     ("rollout", ["colour=blue"], "colour"),
+    ("rollout", ["options.time_limit=0"], "time_limit must be > 0"),
+    ("rollout", ["options.nutrient_init=5"], "nutrient_init (5) must be below"),
     ("bench", ["env=mars"], "mars"),
     ("bench", ["seconds=fast"], "seconds"),
     ("bench", [f"out={UNWRITABLE}/bench.json"], "out="),

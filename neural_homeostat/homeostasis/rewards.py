@@ -7,6 +7,7 @@ Every reward is ``r_homeo + r_cost`` where ``r_homeo`` is chosen by name from
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Callable
 
 import numpy as np
@@ -84,6 +85,9 @@ class RewardConfig:
         if self.name not in REWARDS:
             raise ValueError(
                 f"unknown reward {self.name!r}; choose one of {sorted(REWARDS)}")
+        for key in ("beta1", "bias", "beta2", "beta3"):
+            if not math.isfinite(getattr(self, key)):
+                raise ValueError(f"{key} must be finite, got {getattr(self, key)}")
 
     @classmethod
     def named(cls, name: str, **overrides) -> "RewardConfig":

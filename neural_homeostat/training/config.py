@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 from typing import Any, List, Optional
 
 from hydra.core.config_store import ConfigStore
@@ -417,14 +418,37 @@ def validate(cfg: DictConfig) -> None:
     for key in ("lr", "lr_final", "adam_eps", "max_grad_norm", "clip_epsilon"):
         if not a[key] > 0:
             raise ConfigError(f"agent.{key} must be > 0, got {a[key]}")
+    _check_finite(cfg)
     try:
         reward_config(cfg.reward)
     except ValueError as err:
         raise ConfigError(f"reward: {err}") from None
     try:
-        validate_config(task_config(cfg.env))
-    except (TypeError, ValueError) as err:
+        validate_config(task_config(cfg.env), prefix="env.")
+    except TypeError as err:
         raise ConfigError(f"env: {err}") from None
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+
+
+_OWN_CHECKS = ("env", "reward")
+"""Sections whose values their own dataclasses check (the task config, RewardConfig)."""
+
+
+def _check_finite(cfg: DictConfig, prefix: str = "") -> None:
+    """Every float of ``cfg`` outside :data:`_OWN_CHECKS` is finite (``agent.lr=nan``
+    or ``inf`` is refused); a :class:`ConfigError` names the key."""
+    for key in cfg.keys():
+        if not prefix and key in _OWN_CHECKS:
+            continue
+        node = cfg._get_node(key)
+        if isinstance(node, DictConfig):
+            if not node._is_missing() and not node._is_none():
+                _check_finite(node, f"{prefix}{key}.")
+            continue
+        value = cfg[key] if not node._is_missing() else None
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{prefix}{key} must be finite, got {value}")
 
 
 __all__ = ["Activation", "CheckpointConfig", "CollectorBackend", "CollectorConfig",

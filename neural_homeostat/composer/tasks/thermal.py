@@ -15,7 +15,7 @@ from dm_env import specs
 
 from neural_homeostat.composer.arenas.hill import Hill
 from neural_homeostat.composer.tasks.base import HomeostaticForagingTask
-from neural_homeostat.composer.tasks.config import CLIMATES, ThermalConfig
+from neural_homeostat.composer.tasks.config import ThermalConfig, check_values
 from neural_homeostat.composer.walkers.low_gear_ant import LowGearAnt
 from neural_homeostat.homeostasis.bodies import ThermalBody
 from neural_homeostat.homeostasis.constants import CELSIUS_TO_KELVIN
@@ -28,36 +28,10 @@ _TERRAIN_STREAM = 1
 
 
 def check_config(config: ThermalConfig) -> None:
-    """Raises ValueError, naming the field, for a thermal setting that cannot work."""
-    if config.climate not in CLIMATES:
-        raise ValueError(f"climate must be one of {list(CLIMATES)}, "
-                         f"got {config.climate!r}")
-    checks = (
-        ("sunny_probability", 0 <= config.sunny_probability <= 1, "lie in [0, 1]"),
-        ("sun_cloudy", config.sun_cloudy >= 0, "be >= 0 W/m^2"),
-        ("sun_sunny", config.sun_sunny >= 0, "be >= 0 W/m^2"),
-        ("temperature_init_spread", config.temperature_init_spread >= 0, "be >= 0 C"),
-        ("motor_heat", config.motor_heat >= 0, "be >= 0 W"),
-        ("evaporation_max", config.evaporation_max >= 0, "be >= 0 W"),
-        ("heat_substeps", config.heat_substeps >= 1, "be >= 1"),
-        ("nutrient_decay", config.nutrient_decay >= 0, "be >= 0"),
-        ("terrain_size", config.terrain_size > 0, "be > 0 m"),
-        ("terrain_resolution", config.terrain_resolution >= 2, "be >= 2"),
-        ("terrain_relief", config.terrain_relief > 0, "be > 0 m"),
-        ("terrain_bumps", config.terrain_bumps >= 1, "be >= 1"),
-        ("terrain_bump_width", config.terrain_bump_width > 0, "be > 0 m"),
-    )
-    for name, valid, rule in checks:
-        if not valid:
-            raise ValueError(f"{name} must {rule}, got {getattr(config, name)}")
-    if not config.temperature_low < config.temperature_high:
-        raise ValueError(
-            f"temperature_low ({config.temperature_low} C) must be below "
-            f"temperature_high ({config.temperature_high} C)")
-    if config.terrain_size / 2 < config.wall_distance + 0.5:
-        raise ValueError(
-            f"terrain_size ({config.terrain_size} m) must reach past the walls at "
-            f"+-{config.wall_distance} m (and their 0.5 m half-thickness)")
+    """Raises ValueError, naming the field, for a thermal setting that cannot work
+    (the rules the config declares, :func:`~neural_homeostat.composer.tasks.config.
+    check_values`)."""
+    check_values(config)
 
 
 def heat_model(config: ThermalConfig) -> HeatModel:
