@@ -95,6 +95,8 @@ BAD_COMMAND_LINES = [
     (("experiment=tiny", "env.reset_qpos_noise=nan"), "env.reset_qpos_noise must be"),
     (("experiment=tiny", "env.nutrient_init=5"), "env.nutrient_init (5.0) must be below"),
     (("experiment=tiny", "agent.lr=inf"), "agent.lr must be finite"),
+    (("experiment=tiny", "seed=-1"), "seed must lie in [0, 2**32), got -1"),
+    (("experiment=tiny", f"seed={2**70}"), f"seed must lie in [0, 2**32), got {2**70}"),
     (("experiment=tiny", "env=thermal", "env.backend=warp", "device=cpu"),
      "env.backend=batched"),
     (("experiment=tiny", "env.backend=warp", "collector.backend=torchrl"),

@@ -19,21 +19,10 @@ from gymnasium import spaces
 
 from neural_homeostat.homeostasis.rewards import RewardConfig
 from neural_homeostat.registry import load
+from neural_homeostat.seeds import MAX_SEED, check_seed  # noqa: F401  (the one rule)
 
 RENDER_MODES = ("rgb_array",)
 """Render modes of :class:`HomeostatEnv`."""
-MAX_SEED = 2**32
-"""Seeds of ``reset`` lie in [0, MAX_SEED): they seed the composer env's
-``numpy.random.RandomState`` directly."""
-
-
-def check_seed(seed: int) -> int:
-    """``seed`` as an int, or ValueError if numpy's ``RandomState`` cannot take it."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"seed must be an int, got {seed!r}")
-    if not 0 <= int(seed) < MAX_SEED:
-        raise ValueError(f"seed must lie in [0, 2**32), got {seed}")
-    return int(seed)
 
 
 def observation_space(observation_spec: dict[str, Any]) -> spaces.Box:

@@ -22,8 +22,9 @@ from gymnasium.vector.utils import batch_space
 
 from neural_homeostat.envs import specs
 from neural_homeostat.envs.batched import BatchedHomeostatEnv
-from neural_homeostat.gym.env import action_space, check_seed, observation_space
+from neural_homeostat.gym.env import action_space, observation_space
 from neural_homeostat.homeostasis.rewards import RewardConfig
+from neural_homeostat.seeds import check_seed
 
 
 def _causes(terminated: np.ndarray, physics_error: np.ndarray) -> np.ndarray:

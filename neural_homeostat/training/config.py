@@ -29,6 +29,7 @@ from neural_homeostat.agents.loss import CRITIC_LOSSES
 from neural_homeostat.agents.models import ACTIVATIONS
 from neural_homeostat.homeostasis.rewards import PAPER_REWARDS, REWARDS, RewardConfig
 from neural_homeostat.registry import TASKS, validate_config
+from neural_homeostat.seeds import check_seed
 from neural_homeostat.training.run_dir import unused_path
 
 
@@ -419,6 +420,10 @@ def validate(cfg: DictConfig) -> None:
         if not a[key] > 0:
             raise ConfigError(f"agent.{key} must be > 0, got {a[key]}")
     _check_finite(cfg)
+    try:
+        check_seed(cfg.seed)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(str(err)) from None
     try:
         reward_config(cfg.reward)
     except ValueError as err:

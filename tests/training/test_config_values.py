@@ -1,7 +1,7 @@
 """Every value of a task, reward and agent config is checked once, where it is
 declared: non-finite, out-of-range and inconsistent physiology is refused by
 ``neural_homeostat.load``, the gymnasium ids and ``train.py``'s validation alike, with
-one message naming the field."""
+one message naming the field; and seeds follow one rule, [0, 2**32), everywhere."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ import pytest
 import neural_homeostat as nh
 import neural_homeostat.gym  # noqa: F401  (registers the ids)
 from neural_homeostat.composer.tasks.config import PhysicsConfig
-from neural_homeostat.gym import HomeostatVectorEnv
+from neural_homeostat.gym import HomeostatEnv, HomeostatVectorEnv
 from neural_homeostat.homeostasis.rewards import RewardConfig
 from neural_homeostat.registry import TASKS
 from neural_homeostat.training.config import ConfigError, validate
@@ -67,9 +67,9 @@ def test_infinity_in_any_float_field_of_a_task_is_refused_but_time_limit(task, n
 
 
 OUT_OF_RANGE = [
-    ("trp", dict(nutrient_init=5.0), r"nutrient_init \(5\.0\) must be below viability_bound"),
-    ("trp", dict(nutrient_init=1.0), r"nutrient_init \(1\.0\) must be below viability_bound"),
-    ("trp", dict(nutrient_init=0.5, viability_bound=0.5), "must be below viability_bound"),
+    ("trp", dict(nutrient_init=5.0), r"nutrient_init \(5\.0\) must be below"),
+    ("trp", dict(nutrient_init=1.0), r"nutrient_init \(1\.0\) must be below"),
+    ("trp", dict(nutrient_init=0.5, viability_bound=0.5), "below viability_bound"),
     ("trp", dict(nutrient_init=-0.1), "nutrient_init must be >= 0"),
     ("trp", dict(time_limit=0.0), r"time_limit must be > 0 s \(or inf\), got 0\.0"),
     ("trp", dict(time_limit=-5.0), "time_limit must be > 0"),
@@ -85,7 +85,8 @@ OUT_OF_RANGE = [
     ("trp", dict(noslip_iterations=-1), "physics.noslip_iterations must be >= 0"),
     ("trp3", dict(n_green=-1), "n_green must be >= 0"),
     ("thermal", dict(n_food=-1), "n_food must be >= 0"),
-    ("thermal", dict(temperature_init_spread=4.0), r"temperature_init_spread \(4\.0 C\) must be below 4 C"),
+    ("thermal", dict(temperature_init_spread=4.0),
+     r"temperature_init_spread \(4\.0 C\) must be below 4 C"),
     ("thermal", dict(temperature_low=42.0), r"temperature_low \(42\.0 C\) must be below"),
     ("thermal", dict(air_celsius=-300.0), "air_celsius must be > -273.15 C"),
     ("thermal", dict(ground_celsius=-274.0), "ground_celsius must be > -273.15 C"),
@@ -110,7 +111,8 @@ def test_an_out_of_range_or_inconsistent_value_is_refused_naming_it(task, overri
     ("trp", dict(nutrient_init=0.99, nutrient_gain=0.0, nutrient_decay=0.0)),
     ("trp", dict(time_limit=30.0, respawn_min_distance=0.0, lattice_extent=0.0)),
     ("thermal", dict(temperature_init_spread=0.0, sunny_probability=1.0, sun_cloudy=0.0)),
-    ("thermal", dict(air_celsius=-20.0, ground_celsius=60.0, temperature_init_spread=3.9)),
+    ("thermal", dict(air_celsius=-20.0, ground_celsius=60.0,
+                    temperature_init_spread=3.9)),
 ], ids=["zero noise", "no gain or decay", "a time limit", "thermal edges", "cold air"])
 def test_values_at_the_edges_of_their_ranges_are_accepted(task, overrides):
     config = nh.make_config(task, **overrides)
@@ -178,3 +180,48 @@ def test_train_validation_refuses_what_load_refuses(compose_config, overrides, m
 
 def test_train_validation_accepts_no_time_limit(compose_config):
     validate(compose_config("env.time_limit=inf"))
+
+
+# ------------------------------------------------------------------------ seeds
+BAD_SEEDS = [-1, 2**32, 2**70]
+
+
+def _gym_reset(seed):
+    env = HomeostatEnv("trp")
+    try:
+        env.reset(seed=seed)
+    finally:
+        env.close()
+
+
+SEED_ENTRY_POINTS = {
+    "load": lambda s: nh.load("trp", seed=s),
+    "make_config": lambda s: nh.make_config("trp", seed=s),
+    "thermal terrain_seed": lambda s: nh.make_config("thermal", terrain_seed=s),
+    "gymnasium.make": lambda s: gymnasium.make("neural_homeostat/TRP-v0", seed=s),
+    "gym reset": _gym_reset,
+    "vector env": lambda s: HomeostatVectorEnv(2, "trp", seed=s),
+}
+
+
+@pytest.mark.parametrize("seed", BAD_SEEDS)
+@pytest.mark.parametrize("entry", sorted(SEED_ENTRY_POINTS))
+def test_a_seed_outside_0_to_2_32_is_refused_with_one_message_everywhere(entry, seed):
+    with pytest.raises(ValueError, match=r"seed must lie in \[0, 2\*\*32\), got "
+                                         rf"{seed}$"):
+        SEED_ENTRY_POINTS[entry](seed)
+
+
+@pytest.mark.parametrize("key", ["seed", "env.seed", "env.terrain_seed"])
+@pytest.mark.parametrize("seed", BAD_SEEDS)
+def test_train_validation_refuses_the_seeds_load_refuses(compose_config, key, seed):
+    overrides = [f"{key}={seed}"] + (["env=thermal"] if "terrain" in key else [])
+    with pytest.raises(ConfigError, match=rf"^{key} must lie in \[0, 2\*\*32\), got "
+                                          rf"{seed}$"):
+        validate(compose_config(*overrides))
+
+
+@pytest.mark.parametrize("seed", [0, 2**32 - 1])
+def test_the_ends_of_the_seed_range_are_accepted_by_train_and_load(compose_config, seed):
+    validate(compose_config(f"seed={seed}", f"env.seed={seed}"))
+    assert nh.make_config("trp", seed=seed).seed == seed

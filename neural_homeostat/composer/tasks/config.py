@@ -22,6 +22,7 @@ from typing import Any, Callable, Optional
 
 from neural_homeostat.homeostasis.nutrients import NutrientModel
 from neural_homeostat.homeostasis.thermal import HeatModel
+from neural_homeostat.seeds import check_seed
 
 CHECK = "check"
 """Key of a field's metadata: ``check(name, value)`` raises ValueError for a value the
@@ -87,6 +88,11 @@ def declared(default: Any, check: Callable[[str, Any], None] | None = None, *,
     if check is None:
         check = Bounds(ge=ge, gt=gt, le=le, lt=lt, inf=inf, unit=unit)
     return dataclasses.field(default=default, metadata={CHECK: check})
+
+
+def _seed(name: str, value: Any) -> None:
+    if value is not None:
+        check_seed(value, name)
 
 
 FINITE = Bounds()
@@ -176,7 +182,7 @@ class ForagingConfig:
     """Every qvel coordinate at reset gets noise * N(0, 1)."""
     time_limit: float = declared(math.inf, gt=0, inf=True, unit="s")
     """Episode time limit, in seconds (no limit in training)."""
-    seed: Optional[int] = None
+    seed: Optional[int] = declared(None, _seed)
     """Seed of the environment's random state; None draws one."""
     physics: PhysicsConfig = dataclasses.field(default_factory=PhysicsConfig)
 
@@ -249,7 +255,7 @@ class ThermalConfig(ForagingConfig):
     n_food: int = declared(6, ge=0)
     """Number of (green) food balls; an eaten ball is replaced, so the count stays
     constant."""
-    terrain_seed: Optional[int] = None
+    terrain_seed: Optional[int] = declared(None, _seed)
     """Seed of the terrain drawn when the environment is built; None derives it from
     ``seed`` (fresh entropy when both are None)."""
     terrain_per_episode: bool = False
