@@ -6,7 +6,8 @@
 
 The config lives in ``conf/`` (see ``conf/config.yaml``); the loop in
 ``neural_homeostat.training``. Errors in the config or the checkpoint end with one
-``error: ...`` line and exit status 2; Ctrl-C saves a checkpoint and exits with 130.
+``error: ...`` line and exit status 2; Ctrl-C saves a checkpoint and exits with 130,
+SIGTERM (what Slurm sends first) likewise with 143, so a scheduler may requeue it.
 A run never writes into another run's directory: ``hydra.run.dir=`` (or, with ``-m``,
 ``hydra.sweep.dir=``) must be new or empty, and a directory a run is writing in is
 locked (``neural_homeostat.training.run_dir``); both are checked before Hydra writes.
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
 import sys
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -32,6 +34,8 @@ from neural_homeostat.training import (CheckpointError, ConfigError,  # noqa: E4
                                        RunDirError, TrainingInterrupted,
                                        register_configs, train)
 from neural_homeostat.training.run_dir import claim_command_line  # noqa: E402
+from neural_homeostat.training.runtime import (Terminated,  # noqa: E402
+                                               raise_terminated, terminate_as_interrupt)
 
 register_configs()
 
@@ -42,18 +46,27 @@ def main(cfg: DictConfig) -> dict:
     hydra_cfg = HydraConfig.get()
     run_dir = hydra_cfg.runtime.output_dir  # a resumed run's: <run>/resumed/<time>
     try:
-        return train(cfg, run_dir=run_dir, overrides=list(hydra_cfg.overrides.task))
+        with terminate_as_interrupt():  # (a Slurm job of a sweep runs main() alone)
+            return train(cfg, run_dir=run_dir, overrides=list(hydra_cfg.overrides.task))
     except (ConfigError, CheckpointError, RunDirError) as err:
         logging.shutdown()  # a failed start leaves no directory of its own behind
         remove_if_fresh(run_dir)
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
-    except TrainingInterrupted as err:
+    except TrainingInterrupted as err:  # 130 for Ctrl-C, 143 for SIGTERM
         print(f"\n{err}", file=sys.stderr)
-        sys.exit(130)
-    except KeyboardInterrupt:  # before the first iteration, or a second Ctrl-C
-        print("\ninterrupted", file=sys.stderr)
-        sys.exit(130)
+        sys.exit(err.exit_status)
+    except KeyboardInterrupt as err:  # before the first iteration, or a second signal
+        logging.shutdown()
+        remove_if_fresh(run_dir)
+        status = getattr(err, "exit_status", 130)
+        print("\n" + stop_message(status), file=sys.stderr)
+        sys.exit(status)
+
+
+def stop_message(status: int) -> str:
+    """What a run stopped before its first iteration says: by Ctrl-C (130) or SIGTERM."""
+    return "terminated (SIGTERM)" if status == Terminated.exit_status else "interrupted"
 
 
 def resolve_resume(argv: list[str]) -> None:
@@ -83,6 +96,7 @@ def resolve_resume(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
+    signal.signal(signal.SIGTERM, raise_terminated)  # it unwinds as a Ctrl-C does
     try:
         resolve_resume(sys.argv)
         claimed = claim_command_line(sys.argv[1:])
@@ -90,4 +104,9 @@ if __name__ == "__main__":
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
     with claimed:
-        sys.exit(run_hydra(main))
+        try:
+            status = run_hydra(main)
+        except KeyboardInterrupt as stop:  # before Hydra started the job
+            status = getattr(stop, "exit_status", 130)
+            print("\n" + stop_message(status), file=sys.stderr)
+        sys.exit(status)

@@ -45,7 +45,7 @@ from neural_homeostat.training.run_state import (CONFIG_FILE, Progress, begin, c
                                                  flat, open_run, report_line,
                                                  restore_collector, run_directory, save,
                                                  summary)
-from neural_homeostat.training.runtime import (TrainingInterrupted, interrupted,
+from neural_homeostat.training.runtime import (TrainingInterrupted, stopped,
                                                torch_threads, watch_ctrl_c)
 from neural_homeostat.training.schedule import Stream, derive_seed, linear_lr
 from neural_homeostat.training.update import ppo_update
@@ -74,7 +74,8 @@ def train(cfg: DictConfig, run_dir: str | Path | None = None,
       ConfigError: a value the run cannot use.
       CheckpointError: ``resume`` points at a missing or damaged checkpoint.
       RunDirError: the directory holds another run's files, or another run writes in it.
-      TrainingInterrupted: Ctrl-C; the last completed iteration is checkpointed.
+      TrainingInterrupted: Ctrl-C (TrainingTerminated: SIGTERM); the last completed
+        iteration is checkpointed.
     """
     run_dir = run_directory(cfg, run_dir)
     with locked(run_dir):
@@ -144,7 +145,7 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[s
         except BaseException as err:
             if not (isinstance(err, KeyboardInterrupt) or ctrl_c.is_set()):
                 raise
-            raise interrupted(run_dir, saved) from None
+            raise stopped(run_dir, saved, ctrl_c.signum) from None
         finally:
             bar.close()
             logger.close()

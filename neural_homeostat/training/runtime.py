@@ -1,4 +1,9 @@
-"""The run's surroundings: torch's thread count, and Ctrl-C."""
+"""The run's surroundings: torch's thread count, and Ctrl-C and SIGTERM.
+
+SIGTERM (what Slurm, systemd and ``kill`` send first) stops a run as Ctrl-C does: the
+row and checkpoint being written are finished, the lock released, and the run says
+where to resume; ``train.py`` then exits with 143 (128 + 15, "terminated": a scheduler
+may requeue the job) instead of Ctrl-C's 130."""
 
 from __future__ import annotations
 
@@ -18,6 +23,23 @@ _DEFAULT_THREADS = torch.get_num_threads()
 class TrainingInterrupted(Exception):
     """Ctrl-C: the checkpoint of the last completed iteration is on disk."""
 
+    exit_status = 130
+    """What ``train.py`` exits with: 128 + SIGINT."""
+
+
+class TrainingTerminated(TrainingInterrupted):
+    """SIGTERM: as :class:`TrainingInterrupted`, the checkpoint is on disk."""
+
+    exit_status = 128 + signal.SIGTERM
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM raised as an exception where it arrives (:func:`terminate_as_interrupt`
+    and :func:`watch_ctrl_c`): it unwinds as a Ctrl-C does, releasing locks and
+    removing a failed start's directory, and ``train.py`` exits with 143."""
+
+    exit_status = 128 + signal.SIGTERM
+
 
 def interrupted(run_dir: Path, iteration: int) -> TrainingInterrupted:
     """The error of a run stopped by Ctrl-C after ``iteration`` iterations."""
@@ -25,6 +47,15 @@ def interrupted(run_dir: Path, iteration: int) -> TrainingInterrupted:
         f"interrupted during iteration {iteration + 1}; the checkpoint of iteration "
         f"{iteration} is {ckpt.checkpoint_dir(run_dir) / ckpt.LAST}; continue with "
         f"`python train.py resume={run_dir}`")
+
+
+def stopped(run_dir: Path, iteration: int, signum: int | None) -> TrainingInterrupted:
+    """The error of a run stopped by ``signum`` (SIGINT, SIGTERM; None: a
+    ``KeyboardInterrupt`` that was no signal) after ``iteration`` iterations."""
+    err = interrupted(run_dir, iteration)
+    if signum == signal.SIGTERM:
+        return TrainingTerminated(f"terminated (SIGTERM): {err}")
+    return err
 
 
 @contextlib.contextmanager
@@ -39,24 +70,31 @@ def torch_threads(n: int):
 
 
 class CtrlC:
-    """What :func:`watch_ctrl_c` yields: whether Ctrl-C was pressed, and :meth:`held`,
-    a block that a Ctrl-C waits for."""
+    """What :func:`watch_ctrl_c` yields: whether Ctrl-C (or SIGTERM) came, which
+    (:attr:`signum`), and :meth:`held`, a block that either waits for."""
 
     def __init__(self) -> None:
         self._pressed = threading.Event()
         self._held = 0
         self._pending = False
+        self.signum: int | None = None
+        """The first signal that came: SIGINT or SIGTERM (None: none yet)."""
 
     def is_set(self) -> bool:
-        """True once Ctrl-C was pressed."""
+        """True once Ctrl-C was pressed (or SIGTERM came)."""
         return self._pressed.is_set()
 
-    def _press(self) -> None:
+    def _press(self, signum: int = signal.SIGINT) -> None:
+        if self.signum is None:
+            self.signum = signum
         self._pressed.set()
         if self._held:
             self._pending = True
             return
-        raise KeyboardInterrupt
+        raise self._interrupt()
+
+    def _interrupt(self) -> KeyboardInterrupt:
+        return Terminated() if self.signum == signal.SIGTERM else KeyboardInterrupt()
 
     @contextlib.contextmanager
     def held(self):
@@ -70,13 +108,13 @@ class CtrlC:
             self._held -= 1
         if not self._held and self._pending:
             self._pending = False
-            raise KeyboardInterrupt
+            raise self._interrupt()
 
 
 @contextlib.contextmanager
 def watch_ctrl_c():
-    """Records a Ctrl-C (SIGINT) before it raises ``KeyboardInterrupt`` as usual;
-    yields a :class:`CtrlC`.
+    """Records a Ctrl-C (SIGINT) or a SIGTERM before it raises ``KeyboardInterrupt``
+    (:class:`Terminated` for SIGTERM); yields a :class:`CtrlC`.
 
     Some library code turns the ``KeyboardInterrupt`` into another exception as it
     unwinds (TorchRL's loss does, inside a context manager); the record tells the loop
@@ -86,17 +124,43 @@ def watch_ctrl_c():
     watch = CtrlC()
 
     def handler(signum, frame):
-        watch._press()  # pylint: disable=protected-access
+        watch._press(signum)  # pylint: disable=protected-access
 
     try:
-        previous = signal.signal(signal.SIGINT, handler)
+        previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     except ValueError:  # not the main thread
         yield watch
         return
     try:
         yield watch
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for s, before in previous.items():
+            signal.signal(s, before)
 
 
-__all__ = ["CtrlC", "TrainingInterrupted", "interrupted", "torch_threads", "watch_ctrl_c"]
+def raise_terminated(signum, frame) -> None:
+    """A SIGTERM handler: raises :class:`Terminated` where the signal arrives."""
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt():
+    """Runs the block with SIGTERM raising :class:`Terminated` (a
+    ``KeyboardInterrupt``) instead of ending the process at once, so that locks are
+    released and a failed start's directory is removed, as for a Ctrl-C. Off the
+    main thread, nothing changes."""
+
+    try:
+        previous = signal.signal(signal.SIGTERM, raise_terminated)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+__all__ = ["CtrlC", "Terminated", "TrainingInterrupted", "TrainingTerminated",
+           "interrupted", "raise_terminated", "stopped", "terminate_as_interrupt",
+           "torch_threads", "watch_ctrl_c"]
