@@ -13,6 +13,11 @@
   (``kill -9``, a power cut) is taken over with a warning when that process is gone
   from this host; one that names another host, or a process of this host that still
   runs, is never taken over: the error says to remove it if no run uses the directory.
+- A Slurm job that was requeued (preempted, or timed out under submitit;
+  ``SLURM_RESTART_COUNT`` >= 1) runs its command line again: where its run directory
+  holds a checkpoint of the same config it continues it (:func:`requeued`), and the
+  lock its earlier attempt left (the same ``SLURM_JOB_ID``, maybe on another node) is
+  taken over.
 - Files a run rewrites as a whole (``summary.json``, ``metrics.csv`` on resume) are
   written to a temporary file and renamed (:func:`write_text_atomic`), so a kill leaves
   the old file or the new one, never half of one.
@@ -44,12 +49,30 @@ class RunDirError(RuntimeError):
 
 
 # ---------------------------------------------------------------------------- lock
+def slurm_job() -> str | None:
+    """This process's Slurm job id (``SLURM_JOB_ID``; an array task has its own), or
+    None outside Slurm."""
+    return os.environ.get("SLURM_JOB_ID") or None
+
+
+def requeued() -> bool:
+    """Whether this process is a Slurm job run again after a requeue (a preemption, a
+    timeout under submitit, ``scontrol requeue``): ``SLURM_RESTART_COUNT`` >= 1.
+    Slurm runs one attempt of a job at a time, so the earlier one has ended."""
+    try:
+        return slurm_job() is not None and int(
+            os.environ.get("SLURM_RESTART_COUNT", "0")) > 0
+    except ValueError:
+        return False
+
+
 @dataclasses.dataclass(frozen=True)
 class Holder:
-    """The process a lock file names."""
+    """The process a lock file names (and its Slurm job, if it was one)."""
 
     pid: int
     host: str
+    job: str | None = None
 
     def __str__(self) -> str:
         return f"PID {self.pid} on {self.host}"
@@ -57,6 +80,8 @@ class Holder:
     def gone(self) -> bool:
         """Whether it surely no longer runs: it was on this host and is not there now
         (or is this very process, which does not hold the lock)."""
+        if self.job is not None and self.job == slurm_job() and requeued():
+            return True  # an earlier attempt of this very job, which Slurm ended
         if self.host != HOST:
             return False
         if self.pid == os.getpid():
@@ -73,8 +98,9 @@ class Holder:
 def _read_holder(fd: int) -> Holder | None:
     os.lseek(fd, 0, os.SEEK_SET)
     words = os.read(fd, 512).decode("utf-8", "replace").split()
+    job = next((w[len("slurm="):] for w in words[2:] if w.startswith("slurm=")), None)
     try:
-        return Holder(int(words[0]), words[1] if len(words) > 1 else "?")
+        return Holder(int(words[0]), words[1] if len(words) > 1 else "?", job)
     except (IndexError, ValueError):
         return None
 
@@ -119,7 +145,8 @@ class RunLock:
                         "killed before it could remove the lock)", self.run_dir, previous)
         os.ftruncate(fd, 0)
         os.lseek(fd, 0, os.SEEK_SET)
-        os.write(fd, f"{os.getpid()} {HOST}\n".encode())
+        job = f" slurm={slurm_job()}" if slurm_job() else ""
+        os.write(fd, f"{os.getpid()} {HOST}{job}\n".encode())
         os.fsync(fd)
         self._fd, self._made = fd, made
 
@@ -211,8 +238,11 @@ def _listing(names: list[str]) -> str:
     return shown + (f" and {len(names) - 4} more" if len(names) > 4 else "")
 
 
-def _has_checkpoint(run_dir: Path) -> bool:
-    return (run_dir / "checkpoints" / "last.pt").is_file()
+def has_checkpoint(run_dir: str | os.PathLike) -> bool:
+    """Whether ``run_dir`` holds a run's ``checkpoints/last.pt``."""
+    return (Path(run_dir) / "checkpoints" / "last.pt").is_file()
+
+
 
 
 def check_new_run(run_dir: str | os.PathLike) -> None:
@@ -229,7 +259,7 @@ def _taken_message(what: str, path: Path, names: list[str], resuming: bool) -> s
     if resuming:
         return (f"{held}; a resumed run keeps Hydra's files in <run>/resumed/: leave "
                 f"hydra.run.dir out, or name a new directory")
-    if _has_checkpoint(path):
+    if has_checkpoint(path):
         return (f"{held} (a run); continue it with resume={path}, or choose another "
                 f"directory")
     return (f"{held}; a new run needs a new or empty directory (remove it, or choose "
@@ -334,7 +364,11 @@ def claim_command_line(argv: Sequence[str]) -> contextlib.ExitStack:
             stack.enter_context(locked(resume))
         key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
         value = _override(argv, key)
-        if value and "${" not in value:
+        if value and "${" not in value and not multirun and not resuming \
+                and requeued() and has_checkpoint(Path(value)):
+            # a requeued job's own run: train() continues it if its config is this one
+            stack.enter_context(locked(value))
+        elif value and "${" not in value:
             _check_unused(key, Path(value), resuming)
             stack.enter_context(_new_directory(key, Path(value), resuming))
     except BaseException:
@@ -395,5 +429,6 @@ def remove_temporaries(folder: str | os.PathLike) -> list[Path]:
 
 
 __all__ = ["HOST", "Holder", "LOCK_FILE", "RunDirError", "RunLock", "check_new_run",
-           "claim_command_line", "foreign_files", "locked", "remove_temporaries",
-           "temporary_path", "unused_path", "write_text_atomic"]
+           "claim_command_line", "foreign_files", "has_checkpoint", "locked",
+           "remove_temporaries", "requeued", "slurm_job", "temporary_path",
+           "unused_path", "write_text_atomic"]

@@ -23,7 +23,9 @@ from neural_homeostat.training import checkpoint as ckpt
 from neural_homeostat.training.collector import BatchCollector
 from neural_homeostat.training.config import ENV_SCHEMAS, ConfigError
 from neural_homeostat.training.factories import Learner
-from neural_homeostat.training.run_dir import check_new_run, remove_temporaries
+from neural_homeostat.training.run_dir import (RunDirError, check_new_run,
+                                               has_checkpoint, remove_temporaries,
+                                               requeued)
 
 log = logging.getLogger(__name__)
 
@@ -207,15 +209,44 @@ def open_run(cfg: DictConfig, run_dir: Path, overrides: Sequence[str] = ()
     """The config and checkpoint of the run :func:`train` is to do in ``run_dir``
     (:func:`run_directory`), whose lock the caller holds: a new run (checkpoint None;
     the directory must hold no other run's files), or, with ``cfg.resume``, the
-    stored run, whose killed writers' temporary files are removed."""
+    stored run, whose killed writers' temporary files are removed. A requeued Slurm
+    job (:func:`~neural_homeostat.training.run_dir.requeued`) whose directory holds a
+    checkpoint of this very config continues it, as ``resume=`` would."""
     if not cfg.resume:
+        if requeued() and has_checkpoint(run_dir):
+            state = _own_checkpoint(cfg, run_dir)
+            log.info("requeued Slurm job: continuing its run in %s", run_dir)
+            return resumed_config(cfg, state["config"]), state
         check_new_run(run_dir)
         return cfg, None
     state = ckpt.load(ckpt.checkpoint_dir(run_dir) / ckpt.LAST)
+    _remove_temporaries(run_dir)
+    return resumed_config(cfg, state["config"], overrides), state
+
+
+def _remove_temporaries(run_dir: Path) -> None:
     for folder in (run_dir, ckpt.checkpoint_dir(run_dir)):
         for tmp in remove_temporaries(folder):
             log.info("removed %s, left by a writer that was killed", tmp)
-    return resumed_config(cfg, state["config"], overrides), state
+
+
+def _own_checkpoint(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    """The checkpoint in ``run_dir`` of a requeued job's earlier attempt: its config
+    must be ``cfg`` (but for :data:`RUNTIME_KEYS`), else RunDirError: the directory
+    holds another run, which a new run never writes into."""
+    state = ckpt.load(ckpt.checkpoint_dir(run_dir) / ckpt.LAST)
+    mine = {k: v for k, v in flat(container(cfg)).items()
+            if k.split(".")[0] not in RUNTIME_KEYS}
+    theirs = {k: v for k, v in flat(state["config"]).items()
+              if k.split(".")[0] not in RUNTIME_KEYS}
+    differ = sorted(k for k in mine.keys() | theirs.keys()
+                    if mine.get(k, _ABSENT) != theirs.get(k, _ABSENT))
+    if differ:
+        raise RunDirError(f"{run_dir} holds a run of another config (it differs in "
+                          f"{', '.join(differ[:4])}{' ...' if len(differ) > 4 else ''}); "
+                          f"a requeued job continues only its own run")
+    _remove_temporaries(run_dir)
+    return state
 
 
 def begin(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,

@@ -12,4 +12,9 @@ nodes: 1
 mem_gb: 32
 timeout_min: 4320            # 3 days, the paper's 1.5e8 steps with room to spare
 array_parallelism: 20        # at most this many runs at once
+# A job Slurm preempts, or that nears timeout_min, is requeued by submitit and runs
+# again in the same run directory, continuing from its last checkpoint (a requeued
+# job, SLURM_RESTART_COUNT >= 1, continues its own run: neural_homeostat.training.
+# run_dir.requeued). Time-outs requeue at most this many times (preemptions always).
+max_num_timeout: 3
 submitit_folder: ${hydra.sweep.dir}/.submitit/%j
