@@ -15,6 +15,7 @@ locked (``neural_homeostat.training.run_dir``); both are checked before Hydra wr
 
 from __future__ import annotations
 
+import errno
 import logging
 import os
 import signal
@@ -56,6 +57,13 @@ def main(cfg: DictConfig) -> dict:
     except TrainingInterrupted as err:  # 130 for Ctrl-C, 143 for SIGTERM
         print(f"\n{err}", file=sys.stderr)
         sys.exit(err.exit_status)
+    except OSError as err:  # a full disk: one line; the start left nothing behind
+        if err.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        logging.shutdown()
+        remove_if_fresh(run_dir)
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(1)
     except KeyboardInterrupt as err:  # before the first iteration, or a second signal
         logging.shutdown()
         remove_if_fresh(run_dir)

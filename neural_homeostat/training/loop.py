@@ -44,7 +44,7 @@ from neural_homeostat.training.run_dir import locked, write_text_atomic
 from neural_homeostat.training.run_state import (CONFIG_FILE, Progress, begin, container,
                                                  flat, open_run, report_line,
                                                  restore_collector, run_directory, save,
-                                                 summary)
+                                                 summary, unsaved_start)
 from neural_homeostat.training.runtime import (TrainingInterrupted, stopped,
                                                torch_threads, watch_ctrl_c)
 from neural_homeostat.training.schedule import Stream, derive_seed, linear_lr
@@ -94,20 +94,23 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[s
     obs_dim, action_dim = factories.env_sizes(env_fn)
     torch.manual_seed(derive_seed(cfg.seed, Stream.INIT))
     learner = factories.make_learner(cfg.agent, obs_dim, action_dim, device)
-    progress = begin(cfg, run_dir, state, learner)
-    if progress.iteration >= cfg.iterations:
-        return finish(cfg, run_dir, progress, learner, env_root, task, device)
-    start = progress.iteration
-    seeds = {"seed": int(cfg.seed), "env_root": int(env_root),
-             "train_env": derive_seed(env_root, Stream.TRAIN_ENV, start)}
+    # A new run's start leaves its first checkpoint, or nothing (unsaved_start).
+    with unsaved_start(run_dir, new=state is None) as on_failure:
+        progress = begin(cfg, run_dir, state, learner)
+        if progress.iteration >= cfg.iterations:
+            return finish(cfg, run_dir, progress, learner, env_root, task, device)
+        start = progress.iteration
+        seeds = {"seed": int(cfg.seed), "env_root": int(env_root),
+                 "train_env": derive_seed(env_root, Stream.TRAIN_ENV, start)}
 
-    lg, resuming = cfg.logger, state is not None
-    logger = RunLogger(run_dir, columns(task.food_kinds), make_loggers(
-        run_dir, run_dir.name, lg.tensorboard, lg.wandb, lg.wandb_project,
-        lg.wandb_offline, resume=resuming), resume_from=start if resuming else None)
-    if state is None:
-        logger.log_hparams(flat(container(cfg)))
-        save(run_dir, progress, learner, cfg, seeds)  # Ctrl-C in iteration 1 leaves one
+        lg, resuming = cfg.logger, state is not None
+        logger = RunLogger(run_dir, columns(task.food_kinds), make_loggers(
+            run_dir, run_dir.name, lg.tensorboard, lg.wandb, lg.wandb_project,
+            lg.wandb_offline, resume=resuming), resume_from=start if resuming else None)
+        on_failure.append(logger.close)
+        if state is None:
+            logger.log_hparams(flat(container(cfg)))
+            save(run_dir, progress, learner, cfg, seeds)  # Ctrl-C in iteration 1 keeps it
 
     collector = factories.make_collector(cfg.collector, env_fn, learner.actor, device,
                                          seeds["train_env"])

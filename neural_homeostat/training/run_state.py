@@ -10,6 +10,7 @@ takes the stored config with the runtime keys of the new command line.
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import logging
 import math
@@ -23,9 +24,10 @@ from neural_homeostat.training import checkpoint as ckpt
 from neural_homeostat.training.collector import BatchCollector
 from neural_homeostat.training.config import ENV_SCHEMAS, ConfigError
 from neural_homeostat.training.factories import Learner
-from neural_homeostat.training.run_dir import (RunDirError, check_new_run,
-                                               has_checkpoint, remove_temporaries,
-                                               requeued)
+from neural_homeostat.cli import HYDRA_OWN_FILES
+from neural_homeostat.training.run_dir import (LOCK_FILE, RunDirError, check_new_run,
+                                               foreign_files, has_checkpoint,
+                                               remove_temporaries, requeued)
 
 log = logging.getLogger(__name__)
 
@@ -265,6 +267,37 @@ def begin(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
     return Progress()
 
 
+@contextlib.contextmanager
+def unsaved_start(run_dir: Path, new: bool):
+    """A new run's start, from its ``config.yaml`` to its first checkpoint (iteration
+    0): if it fails or is stopped before that checkpoint is on disk (Ctrl-C, SIGTERM,
+    a full disk), what it wrote is removed, so the directory holds no part of a run
+    (a new run may start in it; ``resume=`` could not continue one without a
+    checkpoint). The run's lock is held, and :func:`open_run` found nothing but
+    Hydra's files and the lock there, so all else is this start's. Yields a list of
+    callables (the loggers' ``close``) called first. ``new`` False: a resumed run,
+    left as it is."""
+    on_failure: list = []
+    try:
+        yield on_failure
+    except BaseException:
+        for close in reversed(on_failure):
+            try:
+                close()
+            except Exception:  # pylint: disable=broad-except
+                pass
+        if new and not has_checkpoint(run_dir):
+            for name in foreign_files(run_dir, (*HYDRA_OWN_FILES, LOCK_FILE)):
+                path = run_dir / name
+                if path.is_dir() and not path.is_symlink():
+                    shutil.rmtree(path, ignore_errors=True)
+                else:
+                    path.unlink(missing_ok=True)
+            log.info("%s: the run stopped before its first checkpoint; removed what it "
+                     "had written", run_dir)
+        raise
+
+
 def save(run_dir: Path, progress: Progress, learner: Learner, cfg: DictConfig,
          seeds: dict[str, int], collector=None) -> None:
     """Rewrites ``checkpoints/last.pt`` (and keeps a copy every
@@ -304,4 +337,4 @@ def report_line(row: dict[str, Any], progress: Progress, iterations: int) -> str
 __all__ = ["CONFIG_FILE", "Counters", "Progress", "RUNTIME_KEYS", "begin",
            "checkpoint_payload", "container", "flat", "given_keys", "open_run",
            "report_line", "restore", "restore_collector", "resumed_config",
-           "run_directory", "save", "summary"]
+           "run_directory", "save", "summary", "unsaved_start"]
