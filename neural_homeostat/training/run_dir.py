@@ -365,7 +365,7 @@ def claim_command_line(argv: Sequence[str]) -> contextlib.ExitStack:
         key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
         value = _override(argv, key)
         if value and "${" not in value and not multirun and not resuming \
-                and requeued() and has_checkpoint(Path(value)):
+                and _requeued_into(Path(value), argv):
             # a requeued job's own run: train() continues it if its config is this one
             stack.enter_context(locked(value))
         elif value and "${" not in value:
@@ -375,6 +375,21 @@ def claim_command_line(argv: Sequence[str]) -> contextlib.ExitStack:
         stack.close()
         raise
     return stack
+
+
+def _requeued_into(run_dir: Path, argv: Sequence[str]) -> bool:
+    """Whether this is a requeued Slurm job (:func:`requeued`) given its own run
+    directory again: one that holds a checkpoint, and whose Hydra files record this
+    very command line's overrides (so Hydra rewrites them unchanged)."""
+    if not (requeued() and has_checkpoint(run_dir)):
+        return False
+    import yaml
+    try:
+        recorded = yaml.safe_load((run_dir / ".hydra" / "overrides.yaml").read_text())
+    except (OSError, yaml.YAMLError):
+        return False
+    given = [a for a in argv if not a.startswith(("-", "hydra.", "hydra/"))]
+    return recorded == given
 
 
 _UNUSED: dict[str, str] = {}

@@ -132,6 +132,24 @@ def test_a_requeued_sbatch_job_continues_its_named_run_directory(tmp_path):
     assert not (run / ".lock").exists()
 
 
+def test_a_requeued_job_with_another_command_line_is_refused_before_hydra_writes(
+        tmp_path):
+    run = tmp_path / "run"
+    first = subprocess.run([sys.executable, str(ROOT / "train.py"), "experiment=tiny",
+                            f"hydra.run.dir={run}"], cwd=ROOT, env=_env(),
+                           capture_output=True, text=True, timeout=240)
+    assert first.returncode == 0, first.stderr[-2000:]
+    hydra_files = {p.name: p.read_bytes() for p in (run / ".hydra").iterdir()}
+    other = subprocess.run([sys.executable, str(ROOT / "train.py"), "experiment=tiny",
+                            "seed=1", f"hydra.run.dir={run}"], cwd=ROOT,
+                           env=_env(SLURM_JOB_ID="77", SLURM_RESTART_COUNT="1"),
+                           capture_output=True, text=True, timeout=240)
+    assert other.returncode == 2
+    assert other.stderr.strip().splitlines()[-1].startswith(
+        f"error: hydra.run.dir={run} already holds")
+    assert {p.name: p.read_bytes() for p in (run / ".hydra").iterdir()} == hydra_files
+
+
 # ------------------------------------------------------------ the Slurm launcher
 def _compose_sweep(*overrides: str):
     from hydra import compose, initialize_config_dir
