@@ -127,7 +127,8 @@ def test_a_requeued_sbatch_job_continues_its_named_run_directory(tmp_path):
                             env=_env(SLURM_JOB_ID="77", SLURM_RESTART_COUNT="1"),
                             timeout=240)
     assert second.returncode == 0, second.stderr[-2000:]
-    assert f"resuming {run} at iteration {done_before} of 4" in second.stdout + second.stderr
+    said = second.stdout + second.stderr
+    assert f"resuming {run} at iteration {done_before} of 4" in said
     assert list(pd.read_csv(run / "metrics.csv")["iteration"]) == [1, 2, 3, 4]
     assert not (run / ".lock").exists()
 
