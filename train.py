@@ -34,7 +34,8 @@ from neural_homeostat.cli import (hydra_job_started, remove_if_fresh,  # noqa: E
 from neural_homeostat.training import (CheckpointError, ConfigError,  # noqa: E402
                                        RunDirError, TrainingInterrupted,
                                        register_configs, train)
-from neural_homeostat.training.run_dir import claim_command_line  # noqa: E402
+from neural_homeostat.training.run_dir import (claim_command_line,  # noqa: E402
+                                               unstarted_run)
 from neural_homeostat.training.runtime import (Terminated,  # noqa: E402
                                                raise_terminated, terminate_as_interrupt)
 
@@ -97,7 +98,8 @@ def resolve_resume(argv: list[str]) -> None:
             path = path.parent.parent
         elif path.is_dir() and path.name == "checkpoints":
             path = path.parent
-        if not (ckpt.checkpoint_dir(path) / ckpt.LAST).is_file():
+        if not (ckpt.checkpoint_dir(path) / ckpt.LAST).is_file() \
+                and not unstarted_run(path):  # (killed before its first checkpoint)
             raise CheckpointError(f"no checkpoint at {ckpt.checkpoint_dir(path) / ckpt.LAST}"
                                   f" (resume={value})")
         argv[i] = f"{key}={path}"

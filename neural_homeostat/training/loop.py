@@ -95,7 +95,7 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None) -> dict[s
     torch.manual_seed(derive_seed(cfg.seed, Stream.INIT))
     learner = factories.make_learner(cfg.agent, obs_dim, action_dim, device)
     # A new run's start leaves its first checkpoint, or nothing (unsaved_start).
-    with unsaved_start(run_dir, new=state is None) as on_failure:
+    with unsaved_start(run_dir, new=state is None and not cfg.resume) as on_failure:
         progress = begin(cfg, run_dir, state, learner)
         if progress.iteration >= cfg.iterations:
             return finish(cfg, run_dir, progress, learner, env_root, task, device)

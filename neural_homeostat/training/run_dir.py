@@ -245,6 +245,25 @@ def has_checkpoint(run_dir: str | os.PathLike) -> bool:
 
 
 
+def unstarted_run(run_dir: str | os.PathLike) -> bool:
+    """Whether ``run_dir`` holds a run killed before its first checkpoint (``kill -9``
+    between its ``config.yaml`` and ``checkpoints/last.pt``; a Ctrl-C or an error
+    there leaves nothing): ``config.yaml``, no checkpoint, no ``summary.json`` and no
+    row in ``metrics.csv`` (rows come with their checkpoints, so a run whose
+    checkpoints were removed is none). ``resume=`` starts it again from iteration 0."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.yaml").is_file() or has_checkpoint(run_dir) \
+            or (run_dir / "summary.json").exists():
+        return False
+    try:
+        rows = (run_dir / "metrics.csv").read_text().splitlines()[1:]
+    except FileNotFoundError:
+        rows = []
+    except OSError:
+        return False
+    return not any(line.strip() for line in rows)
+
+
 def check_new_run(run_dir: str | os.PathLike) -> None:
     """Before a new run writes in ``run_dir``: it may hold only Hydra's own files of
     this call and the lock. Raises :class:`RunDirError` naming what else is there."""
@@ -262,6 +281,9 @@ def _taken_message(what: str, path: Path, names: list[str], resuming: bool) -> s
     if has_checkpoint(path):
         return (f"{held} (a run); continue it with resume={path}, or choose another "
                 f"directory")
+    if unstarted_run(path):
+        return (f"{held} (a run stopped before its first checkpoint); start it again "
+                f"with resume={path}, or choose another directory")
     return (f"{held}; a new run needs a new or empty directory (remove it, or choose "
             f"another)")
 
@@ -446,4 +468,4 @@ def remove_temporaries(folder: str | os.PathLike) -> list[Path]:
 __all__ = ["HOST", "Holder", "LOCK_FILE", "RunDirError", "RunLock", "check_new_run",
            "claim_command_line", "foreign_files", "has_checkpoint", "locked",
            "remove_temporaries", "requeued", "slurm_job", "temporary_path",
-           "unused_path", "write_text_atomic"]
+           "unstarted_run", "unused_path", "write_text_atomic"]

@@ -27,7 +27,8 @@ from neural_homeostat.training.factories import Learner
 from neural_homeostat.cli import HYDRA_OWN_FILES
 from neural_homeostat.training.run_dir import (LOCK_FILE, RunDirError, check_new_run,
                                                foreign_files, has_checkpoint,
-                                               remove_temporaries, requeued)
+                                               remove_temporaries, requeued,
+                                               unstarted_run, write_text_atomic)
 
 log = logging.getLogger(__name__)
 
@@ -221,9 +222,36 @@ def open_run(cfg: DictConfig, run_dir: Path, overrides: Sequence[str] = ()
             return resumed_config(cfg, state["config"]), state
         check_new_run(run_dir)
         return cfg, None
+    if not has_checkpoint(run_dir) and unstarted_run(run_dir):
+        return _restart(cfg, run_dir, overrides), None
     state = ckpt.load(ckpt.checkpoint_dir(run_dir) / ckpt.LAST)
     _remove_temporaries(run_dir)
     return resumed_config(cfg, state["config"], overrides), state
+
+
+def _restart(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> DictConfig:
+    """The config of a run killed before its first checkpoint (``kill -9`` after its
+    ``config.yaml``: :func:`~neural_homeostat.training.run_dir.unstarted_run`), which
+    ``resume=`` starts again from iteration 0: the stored config, with the files of
+    the killed start (but for ``config.yaml``, Hydra's and ``resumed/``) removed."""
+    import yaml
+    try:
+        stored = yaml.safe_load((run_dir / CONFIG_FILE).read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise ckpt.CheckpointError(f"{run_dir / CONFIG_FILE} cannot be read ({err})"
+                                   ) from None
+    if not isinstance(stored, dict):
+        raise ckpt.CheckpointError(f"{run_dir / CONFIG_FILE} holds no config")
+    for name in foreign_files(run_dir, (*HYDRA_OWN_FILES, LOCK_FILE, CONFIG_FILE,
+                                        "resumed")):
+        path = run_dir / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
+    log.info("%s stopped before its first checkpoint: starting it again from "
+             "iteration 0", run_dir)
+    return resumed_config(cfg, stored, overrides)
 
 
 def _remove_temporaries(run_dir: Path) -> None:
@@ -262,7 +290,7 @@ def begin(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
                  cfg.iterations)
         return progress
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / CONFIG_FILE).write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    write_text_atomic(run_dir / CONFIG_FILE, OmegaConf.to_yaml(cfg, resolve=True))
     log.info("new run in %s: %d iterations", run_dir, cfg.iterations)
     return Progress()
 

@@ -6,11 +6,13 @@ from __future__ import annotations
 
 import errno
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from neural_homeostat.training import loop, train
@@ -122,3 +124,62 @@ def test_train_py_stopped_before_the_first_checkpoint_leaves_nothing_and_one_lin
     assert done.stderr.strip().splitlines()[-1] == line
     assert "Traceback" not in done.stderr
     assert not (tmp_path / "run").exists()
+
+
+# ------------------------------------------------- kill -9: nothing runs to clean up
+def _killed_after_config_yaml(run: Path) -> None:
+    """train.py killed with SIGKILL right after writing ``config.yaml``."""
+    script = textwrap.dedent(f"""
+        import os, runpy, signal, sys
+        from neural_homeostat.training import loop
+        def killed(*args, **kwargs):
+            os.kill(os.getpid(), signal.SIGKILL)
+        loop.RunLogger = killed
+        sys.argv = ["train.py", "experiment=tiny", "hydra.run.dir={run}"]
+        runpy.run_path({str(ROOT / 'train.py')!r}, run_name="__main__")
+        """)
+    done = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=_env(),
+                          capture_output=True, text=True, timeout=240)
+    assert done.returncode == -9, done.stderr[-2000:]
+    assert (run / "config.yaml").is_file() and not (run / "checkpoints").exists()
+
+
+def _run_train(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], cwd=ROOT,
+                          env=_env(), capture_output=True, text=True, timeout=240)
+
+
+def test_resume_starts_a_run_killed_before_its_first_checkpoint_from_iteration_0(
+        tmp_path):
+    run = tmp_path / "run"
+    _killed_after_config_yaml(run)
+    done = _run_train(f"resume={run}")
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "stopped before its first checkpoint: starting it again from iteration 0" \
+        in done.stdout + done.stderr
+    assert ckpt.load(run / "checkpoints" / ckpt.LAST)["iteration"] == 2
+    assert list(pd.read_csv(run / "metrics.csv")["iteration"]) == [1, 2]
+    assert (run / "summary.json").is_file() and not (run / ".lock").exists()
+
+
+def test_a_new_run_into_a_run_killed_before_its_first_checkpoint_names_resume(tmp_path):
+    run = tmp_path / "run"
+    _killed_after_config_yaml(run)
+    done = _run_train("experiment=tiny", f"hydra.run.dir={run}")
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines()[-1].endswith(
+        f"(a run stopped before its first checkpoint); start it again with "
+        f"resume={run}, or choose another directory")
+
+
+def test_resume_refuses_a_run_whose_checkpoints_are_gone_but_whose_rows_are_not(
+        tmp_path):
+    run = tmp_path / "run"
+    assert _run_train("experiment=tiny", f"hydra.run.dir={run}").returncode == 0
+    shutil.rmtree(run / "checkpoints")
+    (run / "summary.json").unlink()
+    metrics = (run / "metrics.csv").read_text()
+    done = _run_train(f"resume={run}")
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines()[-1].startswith("error: no checkpoint at")
+    assert (run / "metrics.csv").read_text() == metrics
