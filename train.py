@@ -6,7 +6,8 @@
 
 The config lives in ``conf/`` (see ``conf/config.yaml``); the loop in
 ``neural_homeostat.training``. Errors in the config or the checkpoint end with one
-``error: ...`` line and exit status 2; Ctrl-C saves a checkpoint and exits with 130.
+``error: ...`` line and exit status 2; Ctrl-C saves a checkpoint and exits with 130,
+SIGTERM (what Slurm sends first) likewise with 143, so a scheduler may requeue it.
 A run never writes into another run's directory: ``hydra.run.dir=`` (or, with ``-m``,
 ``hydra.sweep.dir=``) must be new or empty, and a directory a run is writing in is
 locked (``neural_homeostat.training.run_dir``); both are checked before Hydra writes.
@@ -14,8 +15,10 @@ locked (``neural_homeostat.training.run_dir``); both are checked before Hydra wr
 
 from __future__ import annotations
 
+import errno
 import logging
 import os
+import signal
 import sys
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -32,7 +35,10 @@ from neural_homeostat.training import (CheckpointError, ConfigError,  # noqa: E4
                                        RunDirError, TrainingInterrupted,
                                        register_configs, train)
 from neural_homeostat.training.progress_report import stop, sweep_job  # noqa: E402
-from neural_homeostat.training.run_dir import claim_command_line  # noqa: E402
+from neural_homeostat.training.run_dir import (claim_command_line,  # noqa: E402
+                                               unstarted_run)
+from neural_homeostat.training.runtime import (Terminated,  # noqa: E402
+                                               raise_terminated, terminate_as_interrupt)
 
 register_configs()
 
@@ -44,20 +50,36 @@ def main(cfg: DictConfig) -> dict:
     run_dir = hydra_cfg.runtime.output_dir  # a resumed run's: <run>/resumed/<time>
     job = sweep_job(hydra_cfg)  # None outside a sweep
     try:
-        return train(cfg, run_dir=run_dir, overrides=list(hydra_cfg.overrides.task),
-                     job=job)
+        with terminate_as_interrupt():  # (a Slurm job of a sweep runs main() alone)
+            return train(cfg, run_dir=run_dir, overrides=list(hydra_cfg.overrides.task),
+                         job=job)
     except (ConfigError, CheckpointError, RunDirError) as err:
         logging.shutdown()  # a failed start leaves no directory of its own behind
         remove_if_fresh(run_dir)
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
-    # A Ctrl-C: the message goes to stderr (a pipe that is gone, `| tee` stopped by
-    # the same Ctrl-C, is no error) and train.log; SystemExit, not an Exception, so
-    # that Hydra's launcher starts no further job of a sweep.
-    except TrainingInterrupted as err:
-        stop(str(err), job)
-    except KeyboardInterrupt:  # before the first iteration, or a second Ctrl-C
-        stop("interrupted", job)
+    # A Ctrl-C or SIGTERM: the message goes to stderr (a pipe that is gone, `| tee`
+    # stopped by the same Ctrl-C, is no error) and train.log; SystemExit, not an
+    # Exception, so that Hydra's launcher starts no further job of a sweep.
+    except TrainingInterrupted as err:  # 130 for Ctrl-C, 143 for SIGTERM
+        stop(str(err), job, status=err.exit_status)
+    except OSError as err:  # a full disk: one line; the start left nothing behind
+        if err.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        logging.shutdown()
+        remove_if_fresh(run_dir)
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(1)
+    except KeyboardInterrupt as err:  # before the first iteration, or a second signal
+        logging.shutdown()
+        remove_if_fresh(run_dir)
+        status = getattr(err, "exit_status", 130)
+        stop(stop_message(status), job, status=status)
+
+
+def stop_message(status: int) -> str:
+    """What a run stopped before its first iteration says: by Ctrl-C (130) or SIGTERM."""
+    return "terminated (SIGTERM)" if status == Terminated.exit_status else "interrupted"
 
 
 def resolve_resume(argv: list[str]) -> None:
@@ -88,7 +110,8 @@ def resolve_resume(argv: list[str]) -> None:
             path = path.parent.parent
         elif path.is_dir() and path.name == "checkpoints":
             path = path.parent
-        if not (ckpt.checkpoint_dir(path) / ckpt.LAST).is_file():
+        if not (ckpt.checkpoint_dir(path) / ckpt.LAST).is_file() \
+                and not unstarted_run(path):  # (killed before its first checkpoint)
             raise CheckpointError(f"no checkpoint at {ckpt.checkpoint_dir(path) / ckpt.LAST}"
                                   f" (resume={value})")
         try:
@@ -98,6 +121,7 @@ def resolve_resume(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
+    signal.signal(signal.SIGTERM, raise_terminated)  # it unwinds as a Ctrl-C does
     try:
         resolve_resume(sys.argv)
         claimed = claim_command_line(sys.argv[1:])
@@ -105,4 +129,9 @@ if __name__ == "__main__":
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
     with claimed:
-        sys.exit(run_hydra(main))
+        try:
+            status = run_hydra(main)
+        except KeyboardInterrupt as err:  # before Hydra started the job
+            status = getattr(err, "exit_status", 130)
+            print("\n" + stop_message(status), file=sys.stderr)
+        sys.exit(status)

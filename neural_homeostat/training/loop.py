@@ -44,8 +44,8 @@ from neural_homeostat.training.run_dir import locked, write_text_atomic
 from neural_homeostat.training.run_state import (CONFIG_FILE, Progress, begin, container,
                                                  flat, open_run, report_line,
                                                  restore_collector, run_directory, save,
-                                                 summary)
-from neural_homeostat.training.runtime import (TrainingInterrupted, interrupted,
+                                                 summary, unsaved_start)
+from neural_homeostat.training.runtime import (TrainingInterrupted, stopped,
                                                torch_threads, watch_ctrl_c)
 from neural_homeostat.training.schedule import Stream, derive_seed, linear_lr
 from neural_homeostat.training.update import ppo_update
@@ -76,7 +76,8 @@ def train(cfg: DictConfig, run_dir: str | Path | None = None,
       ConfigError: a value the run cannot use.
       CheckpointError: ``resume`` points at a missing or damaged checkpoint.
       RunDirError: the directory holds another run's files, or another run writes in it.
-      TrainingInterrupted: Ctrl-C; the last completed iteration is checkpointed.
+      TrainingInterrupted: Ctrl-C (TrainingTerminated: SIGTERM); the last completed
+        iteration is checkpointed.
     """
     run_dir = run_directory(cfg, run_dir)
     with locked(run_dir):
@@ -98,24 +99,27 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
     torch.manual_seed(derive_seed(cfg.seed, Stream.INIT))
     learner = factories.make_learner(cfg.agent, obs_dim, action_dim, device,
                                      int(cfg.collector.num_envs))
-    progress = begin(cfg, run_dir, state, learner)
-    if progress.iteration >= cfg.iterations:
-        out = finish(cfg, run_dir, progress, learner, env_root, task, device)
-        log_lines(summary_lines(out, run_dir, cfg, None, job))
-        return out
-    start = progress.iteration
-    title = f"{task.name}/{cfg.reward.name}"
-    log_lines(plan_lines(cfg, title, start, torch.cuda.is_available(), job))
-    seeds = {"seed": int(cfg.seed), "env_root": int(env_root),
-             "train_env": derive_seed(env_root, Stream.TRAIN_ENV, start)}
+    # A new run's start leaves its first checkpoint, or nothing (unsaved_start).
+    with unsaved_start(run_dir, new=state is None and not cfg.resume) as on_failure:
+        progress = begin(cfg, run_dir, state, learner)
+        if progress.iteration >= cfg.iterations:
+            out = finish(cfg, run_dir, progress, learner, env_root, task, device)
+            log_lines(summary_lines(out, run_dir, cfg, None, job))
+            return out
+        start = progress.iteration
+        title = f"{task.name}/{cfg.reward.name}"
+        log_lines(plan_lines(cfg, title, start, torch.cuda.is_available(), job))
+        seeds = {"seed": int(cfg.seed), "env_root": int(env_root),
+                 "train_env": derive_seed(env_root, Stream.TRAIN_ENV, start)}
 
-    lg, resuming = cfg.logger, state is not None
-    logger = RunLogger(run_dir, columns(task.food_kinds), make_loggers(
-        run_dir, run_dir.name, lg.tensorboard, lg.wandb, lg.wandb_project,
-        lg.wandb_offline, resume=resuming), resume_from=start if resuming else None)
-    if state is None:
-        logger.log_hparams(flat(container(cfg)))
-        save(run_dir, progress, learner, cfg, seeds)  # Ctrl-C in iteration 1 leaves one
+        lg, resuming = cfg.logger, state is not None
+        logger = RunLogger(run_dir, columns(task.food_kinds), make_loggers(
+            run_dir, run_dir.name, lg.tensorboard, lg.wandb, lg.wandb_project,
+            lg.wandb_offline, resume=resuming), resume_from=start if resuming else None)
+        on_failure.append(logger.close)
+        if state is None:
+            logger.log_hparams(flat(container(cfg)))
+            save(run_dir, progress, learner, cfg, seeds)  # Ctrl-C in iteration 1 keeps it
 
     collector = factories.make_collector(cfg.collector, env_fn, learner.actor, device,
                                          seeds["train_env"])
@@ -150,7 +154,7 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
         except BaseException as err:
             if not (isinstance(err, KeyboardInterrupt) or ctrl_c.is_set()):
                 raise
-            raise interrupted(run_dir, saved) from None
+            raise stopped(run_dir, saved, ctrl_c.signum) from None
         finally:
             report.close()
             logger.close()

@@ -10,6 +10,7 @@ takes the stored config with the runtime keys of the new command line.
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import logging
 import math
@@ -23,7 +24,11 @@ from neural_homeostat.training import checkpoint as ckpt
 from neural_homeostat.training.collector import BatchCollector
 from neural_homeostat.training.config import ENV_SCHEMAS, ConfigError
 from neural_homeostat.training.factories import Learner
-from neural_homeostat.training.run_dir import check_new_run, remove_temporaries
+from neural_homeostat.cli import HYDRA_OWN_FILES
+from neural_homeostat.training.run_dir import (LOCK_FILE, RunDirError, check_new_run,
+                                               foreign_files, has_checkpoint,
+                                               remove_temporaries, requeued,
+                                               unstarted_run, write_text_atomic)
 
 log = logging.getLogger(__name__)
 
@@ -207,15 +212,71 @@ def open_run(cfg: DictConfig, run_dir: Path, overrides: Sequence[str] = ()
     """The config and checkpoint of the run :func:`train` is to do in ``run_dir``
     (:func:`run_directory`), whose lock the caller holds: a new run (checkpoint None;
     the directory must hold no other run's files), or, with ``cfg.resume``, the
-    stored run, whose killed writers' temporary files are removed."""
+    stored run, whose killed writers' temporary files are removed. A requeued Slurm
+    job (:func:`~neural_homeostat.training.run_dir.requeued`) whose directory holds a
+    checkpoint of this very config continues it, as ``resume=`` would."""
     if not cfg.resume:
+        if requeued() and has_checkpoint(run_dir):
+            state = _own_checkpoint(cfg, run_dir)
+            log.info("requeued Slurm job: continuing its run in %s", run_dir)
+            return resumed_config(cfg, state["config"]), state
         check_new_run(run_dir)
         return cfg, None
+    if not has_checkpoint(run_dir) and unstarted_run(run_dir):
+        return _restart(cfg, run_dir, overrides), None
     state = ckpt.load(ckpt.checkpoint_dir(run_dir) / ckpt.LAST)
+    _remove_temporaries(run_dir)
+    return resumed_config(cfg, state["config"], overrides), state
+
+
+def _restart(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> DictConfig:
+    """The config of a run killed before its first checkpoint (``kill -9`` after its
+    ``config.yaml``: :func:`~neural_homeostat.training.run_dir.unstarted_run`), which
+    ``resume=`` starts again from iteration 0: the stored config, with the files of
+    the killed start (but for ``config.yaml``, Hydra's and ``resumed/``) removed."""
+    import yaml
+    try:
+        stored = yaml.safe_load((run_dir / CONFIG_FILE).read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise ckpt.CheckpointError(f"{run_dir / CONFIG_FILE} cannot be read ({err})"
+                                   ) from None
+    if not isinstance(stored, dict):
+        raise ckpt.CheckpointError(f"{run_dir / CONFIG_FILE} holds no config")
+    for name in foreign_files(run_dir, (*HYDRA_OWN_FILES, LOCK_FILE, CONFIG_FILE,
+                                        "resumed")):
+        path = run_dir / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
+    log.info("%s stopped before its first checkpoint: starting it again from "
+             "iteration 0", run_dir)
+    return resumed_config(cfg, stored, overrides)
+
+
+def _remove_temporaries(run_dir: Path) -> None:
     for folder in (run_dir, ckpt.checkpoint_dir(run_dir)):
         for tmp in remove_temporaries(folder):
             log.info("removed %s, left by a writer that was killed", tmp)
-    return resumed_config(cfg, state["config"], overrides), state
+
+
+def _own_checkpoint(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    """The checkpoint in ``run_dir`` of a requeued job's earlier attempt: its config
+    must be ``cfg`` (but for :data:`RUNTIME_KEYS`), else RunDirError: the directory
+    holds another run, which a new run never writes into."""
+    state = ckpt.load(ckpt.checkpoint_dir(run_dir) / ckpt.LAST)
+    mine = {k: v for k, v in flat(container(cfg)).items()
+            if k.split(".")[0] not in RUNTIME_KEYS}
+    theirs = {k: v for k, v in flat(state["config"]).items()
+              if k.split(".")[0] not in RUNTIME_KEYS}
+    differ = sorted(k for k in mine.keys() | theirs.keys()
+                    if mine.get(k, _ABSENT) != theirs.get(k, _ABSENT))
+    if differ:
+        raise RunDirError(f"{run_dir} holds a run of another config (it differs in "
+                          f"{', '.join(differ[:4])}{' ...' if len(differ) > 4 else ''}); "
+                          f"a requeued job continues only its own run")
+    _remove_temporaries(run_dir)
+    return state
 
 
 def begin(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
@@ -229,9 +290,40 @@ def begin(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
                  cfg.iterations)
         return progress
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / CONFIG_FILE).write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    write_text_atomic(run_dir / CONFIG_FILE, OmegaConf.to_yaml(cfg, resolve=True))
     log.info("new run in %s: %d iterations", run_dir, cfg.iterations)
     return Progress()
+
+
+@contextlib.contextmanager
+def unsaved_start(run_dir: Path, new: bool):
+    """A new run's start, from its ``config.yaml`` to its first checkpoint (iteration
+    0): if it fails or is stopped before that checkpoint is on disk (Ctrl-C, SIGTERM,
+    a full disk), what it wrote is removed, so the directory holds no part of a run
+    (a new run may start in it; ``resume=`` could not continue one without a
+    checkpoint). The run's lock is held, and :func:`open_run` found nothing but
+    Hydra's files and the lock there, so all else is this start's. Yields a list of
+    callables (the loggers' ``close``) called first. ``new`` False: a resumed run,
+    left as it is."""
+    on_failure: list = []
+    try:
+        yield on_failure
+    except BaseException:
+        for close in reversed(on_failure):
+            try:
+                close()
+            except Exception:  # pylint: disable=broad-except
+                pass
+        if new and not has_checkpoint(run_dir):
+            for name in foreign_files(run_dir, (*HYDRA_OWN_FILES, LOCK_FILE)):
+                path = run_dir / name
+                if path.is_dir() and not path.is_symlink():
+                    shutil.rmtree(path, ignore_errors=True)
+                else:
+                    path.unlink(missing_ok=True)
+            log.info("%s: the run stopped before its first checkpoint; removed what it "
+                     "had written", run_dir)
+        raise
 
 
 def save(run_dir: Path, progress: Progress, learner: Learner, cfg: DictConfig,
@@ -278,4 +370,4 @@ def report_line(row: dict[str, Any], progress: Progress, iterations: int) -> str
 __all__ = ["CONFIG_FILE", "Counters", "Progress", "RUNTIME_KEYS", "begin",
            "checkpoint_payload", "container", "flat", "given_keys", "open_run",
            "report_line", "restore", "restore_collector", "resumed_config",
-           "run_directory", "save", "summary"]
+           "run_directory", "save", "summary", "unsaved_start"]
