@@ -13,8 +13,10 @@ after control step t.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import sys
+import time
 from typing import Any, Callable, Dict, Optional, Sequence
 
 import numpy as np
@@ -48,9 +50,13 @@ class RolloutConfig:
     camera: str = "walker/follow"
     """Camera to film with (walker/follow, walker/egocentric or overview)."""
     video_every: int = 2
-    """Render one frame every this many control steps."""
+    """Render one frame every this many control steps (the video plays at 20 /
+    video_every frames per second, in real time). Rendering is most of a video
+    rollout's cost (README, "Use"): 5 or 10 makes it that many times cheaper."""
     width: int = 480
+    """Video frame width, in pixels."""
     height: int = 360
+    """Video frame height, in pixels."""
     progress: bool = True
     """Show a progress bar."""
 
@@ -80,8 +86,9 @@ def rollout(cfg: RolloutConfig) -> dict[str, np.ndarray]:
     """Runs the rollout described by ``cfg`` and returns the trace arrays."""
     import neural_homeostat as nh
 
-    if cfg.steps < 1:
-        raise UsageError(f"steps must be >= 1, got {cfg.steps}")
+    for key in ("steps", "video_every", "width", "height"):
+        if getattr(cfg, key) < 1:
+            raise UsageError(f"{key} must be >= 1, got {getattr(cfg, key)}")
     env = nh.load(cfg.task, reward=cfg.reward, seed=cfg.seed, **cfg.options)
     task = env.task
     policy = make_policy(cfg, env)
@@ -110,8 +117,11 @@ def rollout(cfg: RolloutConfig) -> dict[str, np.ndarray]:
             if thermal:
                 rows["temperature_celsius"].append(task.core_temperature_celsius)
             if writer is not None and t % max(1, cfg.video_every) == 0:
+                began = time.perf_counter()
                 writer.append_data(env.physics.render(
                     height=cfg.height, width=cfg.width, camera_id=cfg.camera))
+                if t == 0:
+                    tell(video_cost_line(cfg, time.perf_counter() - began))
             bar.update(1)
             if ts.last():
                 break
@@ -125,6 +135,28 @@ def rollout(cfg: RolloutConfig) -> dict[str, np.ndarray]:
                  interoception_names=np.asarray(task.config.interoception_names),
                  termination=np.asarray(task.termination_cause or "none"))
     return trace
+
+
+def video_frames(cfg: RolloutConfig) -> int:
+    """Frames a video of ``cfg`` holds at most (one every ``video_every`` steps)."""
+    return math.ceil(cfg.steps / max(1, cfg.video_every))
+
+
+def video_cost_line(cfg: RolloutConfig, first_frame_s: float) -> str:
+    """What the video will cost, from the time its first frame took to render."""
+    frames = video_frames(cfg)
+    total = frames * first_frame_s
+    return (f"video: {frames:,} frames at {cfg.width}x{cfg.height} (one every "
+            f"{max(1, cfg.video_every)} steps); the first took {first_frame_s * 1e3:.0f} "
+            f"ms, so rendering costs about {total / 60:.1f} min; video_every= renders "
+            "fewer frames (the cost is per frame: software rendering without a GPU "
+            "spends most of it whatever the size)")
+
+
+def tell(line: str) -> None:
+    """A line on stderr, beside the progress bar."""
+    from tqdm import tqdm
+    tqdm.write(line, file=sys.stderr)
 
 
 def _video_writer(cfg: RolloutConfig):

@@ -43,11 +43,19 @@ def test_zero_policy_rollout_is_reproducible(tmp_path):
     assert np.all(a["action"] == 0)
 
 
-def test_rollout_writes_a_gif(tmp_path):
+def test_rollout_writes_a_gif_and_says_what_its_frames_cost(tmp_path, capsys):
     video = tmp_path / "clip.gif"
-    rollout.main(["steps=4", "video_every=2", f"video={video}", "width=64", "height=48",
+    rollout.main(["steps=5", "video_every=2", f"video={video}", "width=64", "height=48",
                   f"out={tmp_path / 't.npz'}", "progress=false"])
     assert video.read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+    err = capsys.readouterr().err
+    assert "video: 3 frames at 64x48 (one every 2 steps); the first took" in err
+
+
+def test_the_video_cost_is_the_first_frames_time_times_the_frames():
+    cfg = rollout.RolloutConfig(steps=4000, video_every=2)
+    assert rollout.video_frames(cfg) == 2000
+    assert "about 3.3 min" in rollout.video_cost_line(cfg, 0.1)
 
 
 @pytest.mark.parametrize("args, message", [
@@ -58,6 +66,8 @@ def test_rollout_writes_a_gif(tmp_path):
     (["video=clip.avi"], "video must end in .mp4 or .gif"),
     (["frobnicate=1"], "frobnicate"),
     (["options.n_blue=-1"], "n_blue must be >= 0"),
+    (["video_every=0"], "video_every must be >= 1"),
+    (["width=0"], "width must be >= 1"),
 ])
 def test_bad_rollout_arguments_end_in_one_line(tmp_path, args, message):
     proc = subprocess.run([sys.executable, "-m", "neural_homeostat.rollout", "steps=2",
