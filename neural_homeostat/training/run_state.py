@@ -14,6 +14,7 @@ import contextlib
 import dataclasses
 import logging
 import math
+import os
 import shutil
 from pathlib import Path
 from typing import Any, Sequence
@@ -28,7 +29,8 @@ from neural_homeostat.cli import HYDRA_OWN_FILES
 from neural_homeostat.training.run_dir import (LOCK_FILE, RunDirError, check_new_run,
                                                foreign_files, has_checkpoint,
                                                remove_temporaries, requeued,
-                                               unstarted_run, write_text_atomic)
+                                               temporary_path, unstarted_run,
+                                               write_text_atomic)
 
 log = logging.getLogger(__name__)
 
@@ -334,7 +336,15 @@ def save(run_dir: Path, progress: Progress, learner: Learner, cfg: DictConfig,
                      checkpoint_payload(progress, learner, cfg, seeds, collector))
     k, every = progress.iteration, cfg.checkpoint.interval
     if every and k and k % every == 0:
-        shutil.copyfile(path, path.with_name(f"iter_{k:05d}.pt"))
+        # Through a temporary file and a rename, as last.pt: a kill mid-copy leaves
+        # a temporary (removed on resume), never a truncated iter_*.pt.
+        snapshot = path.with_name(f"iter_{k:05d}.pt")
+        tmp = temporary_path(snapshot)
+        try:
+            shutil.copyfile(path, tmp)
+            os.replace(tmp, snapshot)
+        finally:
+            tmp.unlink(missing_ok=True)
 
 
 def summary(cfg: DictConfig, task_name: str, progress: Progress,

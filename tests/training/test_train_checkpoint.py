@@ -94,3 +94,22 @@ def test_two_writers_never_share_a_temporary_file(tmp_path, monkeypatch):
     temps = [name for name in seen if name.endswith(".tmp")]
     assert len(temps) == 2 and temps[0] != temps[1]
     assert str(os.getpid()) in temps[0]
+
+
+def test_a_copy_to_an_iteration_snapshot_cut_short_leaves_no_snapshot_and_no_temporary(
+        compose_config, tmp_path, monkeypatch):
+    import shutil
+
+    from neural_homeostat.training import TrainingInterrupted, train
+
+    def cut_short(src, dst, *args, **kwargs):
+        with open(src, "rb") as f, open(dst, "wb") as g:
+            g.write(f.read(100))  # a kill (here: Ctrl-C) mid-copy
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(shutil, "copyfile", cut_short)
+    with pytest.raises((TrainingInterrupted, KeyboardInterrupt)):
+        train(compose_config("iterations=2"), tmp_path)
+    folder = tmp_path / "checkpoints"
+    assert not list(folder.glob("iter_*.pt"))
+    assert not list(folder.glob(".*.tmp"))
