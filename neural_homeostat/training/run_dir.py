@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import errno
 import fcntl
 import logging
 import os
@@ -153,7 +154,10 @@ class RunLock:
 
     def _open_locked(self) -> int:
         while True:
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            except OSError as err:
+                raise fs_error("open the run's lock file", self.path, err) from None
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -181,10 +185,33 @@ class RunLock:
         return self._fd is not None
 
 
+def fs_error(what: str, path: Path, err: OSError) -> RunDirError:
+    """A file-system failure as one sentence naming the path and the cause."""
+    causes = {errno.EROFS: "the file system is read-only",
+              errno.ENOTDIR: "a part of the path is a file, not a folder",
+              errno.ENAMETOOLONG: "a name in it is longer than the file system allows",
+              errno.ENOSPC: "no space is left on the device",
+              errno.EDQUOT: "the disk quota is exceeded",
+              errno.EACCES: "permission denied", errno.EPERM: "permission denied",
+              errno.EISDIR: "it is a folder, not a file"}
+    cause = causes.get(err.errno, err.strerror or str(err))
+    return RunDirError(f"cannot {what} {path}: {cause}")
+
+
 def _make_dirs(path: Path) -> Path | None:
-    """Makes ``path`` and its missing parents; the top-most folder it made, or None."""
+    """Makes ``path`` and its missing parents; the top-most folder it made, or None.
+
+    Raises:
+      RunDirError: the file system refuses (read-only, a file on the way, a name too
+        long, no space); what it made before refusing is removed again.
+    """
     missing = [p for p in (path, *path.parents) if not p.exists()]
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        if missing:
+            _remove_empty(path.parent, missing[-1])
+        raise fs_error("make the run directory", path, err) from None
     return missing[-1] if missing else None
 
 
