@@ -12,7 +12,7 @@ defaults:
   - reward: shaped           # shaped, homeo, biased, cartpole or food (SPEC 4)
   - agent: ppo
   - _self_
-  - experiment: paper        # the scale of the run: paper, cpu, gpu, quick or tiny
+  - experiment: paper        # the scale of the run: paper, cpu, fast, gpu, quick or tiny
 
 hydra:
   run:
