@@ -16,6 +16,11 @@
 ``figures results=RESULTS``                            the results: Fig. 3 / 5 top per
                                                        task and the results table, from
                                                        the committed runs
+``choice run=RUN``                                     Fig. 4 / 5 b, c in one number:
+                                                       P(lacking colour first | meal);
+                                                       thermal: motor RMS hot / cold
+``search study=DIR runs=DIR``                          the CPU recipe's Optuna search
+                                                       (trials are train.py runs)
 =====================================================  ==================================
 
 Every command takes ``out=FOLDER`` and ``progress=false``, and ``-h`` lists its
