@@ -149,6 +149,10 @@ def _base_num_envs(base: str, conf: Path) -> int:
     return int(data.get("collector", {}).get("num_envs", 10))
 
 
+class TrialFailed(RuntimeError):
+    """A trial's training run failed (its exit status and log in the message)."""
+
+
 class Search:
     """One call of the search: its config, storage and trial runner."""
 
@@ -197,6 +201,7 @@ class Search:
         self.study.set_user_attr("base", cfg.base)
         self.lock = threading.Lock()
         self.stopped = threading.Event()
+        self.failure: str | None = None
 
     # ----------------------------------------------------------------- trials
     def run_dir(self, number: int, seed: int) -> Path:
@@ -225,7 +230,7 @@ class Search:
             done = subprocess.run(cmd, cwd=self.script.parent, env=env, stdout=out,
                                   stderr=subprocess.STDOUT)
         wall = time.time() - t0
-        if done.returncode == 130:
+        if done.returncode in (130, 143):  # Ctrl-C or SIGTERM: the run is checkpointed
             self.stopped.set()
             raise KeyboardInterrupt
         if done.returncode != 0:
@@ -260,10 +265,11 @@ class Search:
         except KeyboardInterrupt:
             return  # left RUNNING: the next call resumes it
         except RuntimeError as err:
-            print(f"search: {err}", file=sys.stderr)
             with self.lock:
                 self.study.tell(number, state=self.optuna.trial.TrialState.FAIL)
                 self.write()
+                self.failure = str(err)
+            self.stopped.set()  # no new trials: the next would most likely fail too
             return
         with self.lock:
             for key, v in attrs.items():
@@ -314,6 +320,8 @@ class Search:
             futures += [pool.submit(self.worker) for _ in range(self.cfg.jobs)]
             for f in futures:
                 f.result()
+        if self.failure is not None:
+            raise TrialFailed(self.failure)
         if self.stopped.is_set():
             raise KeyboardInterrupt
         return self.write()
@@ -400,6 +408,10 @@ def main(argv: Optional[Sequence[str]] = None) -> pd.DataFrame:
           f"{cfg.seeds}, {cfg.jobs} at once, on {cpu_model()}")
     try:
         table = search.run()
+    except TrialFailed as err:
+        print(f"error: {err}; the study stops asking for trials (fix the cause and "
+              "run the same command again)", file=sys.stderr)
+        raise SystemExit(1) from None
     except KeyboardInterrupt:
         running = search.study.get_trials(
             deepcopy=False, states=(search.optuna.trial.TrialState.RUNNING,))

@@ -59,3 +59,13 @@ def test_a_study_finishes_a_trial_a_killed_call_left_and_carries_on_with_new_lev
 def test_bad_arguments_are_one_clear_error(tmp_path, bad, says):
     with pytest.raises(UsageError, match=says):
         search.main(args(tmp_path, *bad))
+
+
+def test_a_failing_trial_stops_the_search_with_one_error_line(tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        search.main(args(tmp_path, "trials=3", "extra=env.nutrient_gain=nan"))
+    assert stop.value.code == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: trial 0 seed 1000 failed (exit 2)")
+    table = pd.read_csv(tmp_path / "study" / search.TRIALS)
+    assert list(table["state"]) == ["FAIL"]
