@@ -21,6 +21,21 @@ import torch
 from torch import nn
 
 
+@torch.no_grad()
+def merge_moments(count: torch.Tensor, mean: torch.Tensor, var: torch.Tensor,
+                  x: torch.Tensor) -> None:
+    """Merges the samples ``x`` (along its first dimension) into the running
+    ``count``, ``mean`` and (population) ``var``, in place: Chan et al.'s parallel
+    update, exact for any split of the samples into batches."""
+    n = x.shape[0]
+    total = count + n
+    delta = x.mean(0) - mean
+    mean += delta * (n / total)
+    var.copy_((var * count + x.var(0, unbiased=False) * n
+               + delta.square() * (count * n / total)) / total)
+    count.copy_(total)
+
+
 class RunningObservationNorm(nn.Module):
     """``clamp((x - mean) / sqrt(var + eps), -clip, clip)``, per observation element.
 
@@ -54,17 +69,9 @@ class RunningObservationNorm(nn.Module):
     def update(self, observations: torch.Tensor) -> None:
         """Merges a batch of observations (any leading shape, last dim ``size``)."""
         x = observations.reshape(-1, self.size).to(torch.float64)
-        n = x.shape[0]
-        if n == 0:
+        if x.shape[0] == 0:
             return
-        batch_mean = x.mean(0)
-        batch_var = x.var(0, unbiased=False)
-        total = self.count + n
-        delta = batch_mean - self.mean
-        self.mean += delta * (n / total)
-        self.var.copy_((self.var * self.count + batch_var * n
-                        + delta.square() * (self.count * n / total)) / total)
-        self.count.copy_(total)
+        merge_moments(self.count, self.mean, self.var, x)
         self.shift.copy_(self.mean.to(self.shift.dtype))
         self.scale.copy_((self.var + self.eps).rsqrt().to(self.scale.dtype))
 
@@ -120,16 +127,9 @@ class ReturnScaler(nn.Module):
             seen[:, t] = g
             g = torch.where(d[:, t], torch.zeros_like(g), g)
         self.returns.copy_(g.to(self.returns.device))
-        x = seen.reshape(-1).cpu()
-        n = x.numel()
-        total = self.count + n
-        delta = x.mean() - self.mean
-        self.mean += delta * (n / total)
-        self.var.copy_((self.var * self.count + x.var(unbiased=False) * n
-                        + delta.square() * (self.count * n / total)) / total)
-        self.count.copy_(total)
+        merge_moments(self.count, self.mean, self.var, seen.reshape(-1).cpu())
         reward.div_(self.std)
         return reward
 
 
-__all__ = ["ReturnScaler", "RunningObservationNorm"]
+__all__ = ["ReturnScaler", "RunningObservationNorm", "merge_moments"]

@@ -244,16 +244,20 @@ def _restart(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> DictCo
                                    ) from None
     if not isinstance(stored, dict):
         raise ckpt.CheckpointError(f"{run_dir / CONFIG_FILE} holds no config")
-    for name in foreign_files(run_dir, (*HYDRA_OWN_FILES, LOCK_FILE, CONFIG_FILE,
-                                        "resumed")):
+    _remove_all_but(run_dir, (*HYDRA_OWN_FILES, LOCK_FILE, CONFIG_FILE, "resumed"))
+    log.info("%s stopped before its first checkpoint: starting it again from "
+             "iteration 0", run_dir)
+    return resumed_config(cfg, stored, overrides)
+
+
+def _remove_all_but(run_dir: Path, keep: Sequence[str]) -> None:
+    """Removes every entry of ``run_dir`` but those named in ``keep``."""
+    for name in foreign_files(run_dir, tuple(keep)):
         path = run_dir / name
         if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path, ignore_errors=True)
         else:
             path.unlink(missing_ok=True)
-    log.info("%s stopped before its first checkpoint: starting it again from "
-             "iteration 0", run_dir)
-    return resumed_config(cfg, stored, overrides)
 
 
 def _remove_temporaries(run_dir: Path) -> None:
@@ -317,12 +321,7 @@ def unsaved_start(run_dir: Path, new: bool):
             except Exception:  # pylint: disable=broad-except
                 pass
         if new and not has_checkpoint(run_dir):
-            for name in foreign_files(run_dir, (*HYDRA_OWN_FILES, LOCK_FILE)):
-                path = run_dir / name
-                if path.is_dir() and not path.is_symlink():
-                    shutil.rmtree(path, ignore_errors=True)
-                else:
-                    path.unlink(missing_ok=True)
+            _remove_all_but(run_dir, (*HYDRA_OWN_FILES, LOCK_FILE))
             log.info("%s: the run stopped before its first checkpoint; removed what it "
                      "had written", run_dir)
         raise
