@@ -29,8 +29,8 @@ from omegaconf import DictConfig  # noqa: E402
 
 import neural_homeostat.envs.factory  # noqa: E402,F401  (its imports set warning filters)
 
-from neural_homeostat.cli import (hydra_job_started, remove_if_fresh,  # noqa: E402
-                                  run_hydra)
+from neural_homeostat.cli import (hydra_job_started, remove_fresh_hydra_dirs,  # noqa: E402
+                                  remove_if_fresh, run_hydra)
 from neural_homeostat.training import (CheckpointError, ConfigError,  # noqa: E402
                                        RunDirError, TrainingInterrupted,
                                        register_configs, train)
@@ -131,6 +131,10 @@ if __name__ == "__main__":
     with claimed:
         try:
             status = run_hydra(main)
+        except SystemExit as exit_:  # a sweep's job refused its config: the sweep's
+            if exit_.code == 2:      # folder goes too, if it holds nothing else
+                remove_fresh_hydra_dirs(sys.argv[1:])
+            raise
         except KeyboardInterrupt as err:  # before Hydra started the job
             status = getattr(err, "exit_status", 130)
             print("\n" + stop_message(status), file=sys.stderr)

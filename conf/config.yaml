@@ -18,7 +18,7 @@ hydra:
   run:
     dir: ${nh_run_dir:${resume},runs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${env.name}_${reward.name},${now:%Y-%m-%d_%H-%M-%S}}
   sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: ${nh_sweep_dir:multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}}   # _1, _2: same second
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}
   job:
     chdir: false

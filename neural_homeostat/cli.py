@@ -231,12 +231,16 @@ def remove_if_fresh(path: str | os.PathLike, since: float = STARTED) -> bool:
     except OSError:
         return False
     shutil.rmtree(path, ignore_errors=True)
-    parent = path.parent  # Hydra's dated folder, if this made it and it is now empty
-    try:
-        if parent.stat().st_ctime >= since - 1 and not any(parent.iterdir()):
+    # Hydra's dated folder and the ``runs/`` or ``multirun/`` above it, where this
+    # process made them and they are now empty (never the working directory).
+    for parent in list(path.absolute().parents)[:2]:
+        try:
+            if parent == Path.cwd() or parent.stat().st_ctime < since - 1 \
+                    or any(parent.iterdir()):
+                break
             parent.rmdir()
-    except OSError:
-        pass
+        except OSError:
+            break
     return True
 
 
@@ -251,6 +255,14 @@ def _hydra_dirs(argv: Sequence[str]) -> list[Path]:
     for pattern in ("runs/*/*", "multirun/*/*", "outputs/*/*"):
         found += [p for p in Path.cwd().glob(pattern) if p.is_dir()]
     return found
+
+
+def remove_fresh_hydra_dirs(argv: Sequence[str]) -> None:
+    """Removes the run and sweep directories of a Hydra command line (``argv``) that
+    this process made and that hold nothing but Hydra's own files
+    (:func:`remove_if_fresh`): what a refused command leaves of them."""
+    for path in _hydra_dirs(argv):
+        remove_if_fresh(path)
 
 
 def hydra_job_started() -> None:
@@ -295,7 +307,6 @@ def run_hydra(main: Callable[[], Any]) -> int:
             held.release()
     if message is None:
         return 0
-    for path in _hydra_dirs(sys.argv[1:]):
-        remove_if_fresh(path)
+    remove_fresh_hydra_dirs(sys.argv[1:])
     real.write(message.splitlines()[0] + "\n")
     return 2

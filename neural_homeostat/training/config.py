@@ -30,7 +30,7 @@ from neural_homeostat.agents.models import ACTIVATIONS
 from neural_homeostat.homeostasis.rewards import PAPER_REWARDS, REWARDS, RewardConfig
 from neural_homeostat.registry import TASKS, validate_config
 from neural_homeostat.seeds import check_seed
-from neural_homeostat.training.run_dir import unused_path
+from neural_homeostat.training.run_dir import claim_sweep_dir, unused_path
 
 
 class ConfigError(ValueError):
@@ -314,6 +314,8 @@ def _run_dir(resume: Optional[str], fresh: str, stamp: str) -> str:
 def _register_resolvers() -> None:
     if not OmegaConf.has_resolver("nh_run_dir"):
         OmegaConf.register_new_resolver("nh_run_dir", _run_dir)
+    if not OmegaConf.has_resolver("nh_sweep_dir"):  # cached: the same in every job
+        OmegaConf.register_new_resolver("nh_sweep_dir", claim_sweep_dir, use_cache=True)
 
 
 # ------------------------------------------------------------------ conversions

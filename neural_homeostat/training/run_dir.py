@@ -193,12 +193,13 @@ def fs_error(what: str, path: Path, err: OSError) -> RunDirError:
               errno.ENOSPC: "no space is left on the device",
               errno.EDQUOT: "the disk quota is exceeded",
               errno.EACCES: "permission denied", errno.EPERM: "permission denied",
-              errno.EISDIR: "it is a folder, not a file"}
+              errno.EISDIR: "it is a folder, not a file",
+              errno.EEXIST: "a file of that name is in the way"}
     cause = causes.get(err.errno, err.strerror or str(err))
     return RunDirError(f"cannot {what} {path}: {cause}")
 
 
-def _make_dirs(path: Path) -> Path | None:
+def _make_dirs(path: Path, what: str = "make the run directory") -> Path | None:
     """Makes ``path`` and its missing parents; the top-most folder it made, or None.
 
     Raises:
@@ -211,7 +212,7 @@ def _make_dirs(path: Path) -> Path | None:
     except OSError as err:
         if missing:
             _remove_empty(path.parent, missing[-1])
-        raise fs_error("make the run directory", path, err) from None
+        raise fs_error(what, path, err) from None
     return missing[-1] if missing else None
 
 
@@ -457,6 +458,38 @@ def unused_path(path: str) -> str:
     return _UNUSED[path]
 
 
+_CLAIMED: dict[str, str] = {}
+
+
+def claim_sweep_dir(path: str) -> str:
+    """Hydra's default sweep directory, unique per launch: ``path`` (which carries the
+    time to the second), or ``path_1``, ``path_2``, ... the first this call could make
+    itself. It is made here, with ``mkdir`` that fails where the folder exists, so two
+    sweeps started in the same second, even at the same instant, never share a
+    folder (and so never lose one of their ``multirun.yaml``).
+
+    Hydra resolves the name in the launching process first and copies its resolver
+    cache into every job's config (also those pickled to joblib's or Slurm's
+    workers), so each job of the sweep sees this same answer."""
+    if path not in _CLAIMED:
+        parent = Path(path).parent
+        made = _make_dirs(parent, "make the sweep directory")
+        candidate, n = path, 0
+        while True:
+            try:
+                os.mkdir(candidate)
+                break
+            except FileExistsError:
+                n += 1
+                candidate = f"{path}_{n}"
+            except OSError as err:
+                _remove_empty(parent, made)
+                raise fs_error("make the sweep directory", Path(candidate), err
+                               ) from None
+        _CLAIMED[path] = candidate
+    return _CLAIMED[path]
+
+
 # ---------------------------------------------------------------- atomic files
 def temporary_path(path: Path) -> Path:
     """A temporary name beside ``path`` of this writer's own (see
@@ -492,6 +525,6 @@ def remove_temporaries(folder: str | os.PathLike) -> list[Path]:
 
 
 __all__ = ["HOST", "Holder", "LOCK_FILE", "RunDirError", "RunLock", "check_new_run",
-           "claim_command_line", "foreign_files", "has_checkpoint", "locked",
+           "claim_command_line", "claim_sweep_dir", "foreign_files", "has_checkpoint", "locked",
            "remove_temporaries", "requeued", "slurm_job", "temporary_path",
            "unstarted_run", "unused_path", "write_text_atomic"]
