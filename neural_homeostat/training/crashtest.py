@@ -7,8 +7,11 @@ as an uninterrupted run does.
 ``train.py <overrides>`` first runs once without interruption: the reference. Then,
 ``repeats`` times, the same run starts in a directory of its own, is killed with SIGKILL
 after a random delay, and is resumed (``resume=<dir>``), killed again by chance, until
-an attempt finishes. A run killed before its first checkpoint cannot be resumed: its
-directory is removed and it starts over. Each finished run's ``metrics.csv`` (without
+an attempt finishes. A run killed before its first checkpoint is taken on as a user
+would: ``resume=`` once it has written its ``config.yaml`` (it starts again from
+iteration 0), else the same command again into the same directory (all a kill in the
+start-up leaves there is Hydra's files and the lock). Nothing is removed by hand.
+Each finished run's ``metrics.csv`` (without
 the wall-clock columns) and ``summary.json`` must equal the reference's, and it must
 leave no lock and no temporary file behind. Prints a table and PASS or FAIL; the exit
 status is 1 on a mismatch. The kill moments are drawn from ``seed`` (see
@@ -36,6 +39,7 @@ from pathlib import Path
 from typing import Callable, Optional
 
 from neural_homeostat.cli import UsageError, parse_args, run_main
+from neural_homeostat.training.run_dir import has_checkpoint, unstarted_run
 
 ROOT = Path(__file__).resolve().parents[2]
 TRAIN = ROOT / "train.py"
@@ -93,6 +97,9 @@ class Attempt:
     """Whether it took over the lock a killed attempt left."""
     wrote_lost_summary: bool
     """Whether it found all iterations done but no summary.json, and wrote it."""
+    restarted: bool
+    """Whether it was a ``resume=`` of a run killed before its first checkpoint, which
+    started again from iteration 0."""
     returncode: Optional[int]
     output: str
 
@@ -197,6 +204,7 @@ def run_attempt(args: list[str], run_dir: Path, log_path: Path, kill: Kill | Non
              if killed else "finished")
     return Attempt(killed, phase, seconds, began, ended, "taking over the lock" in output,
                    "but has no summary.json" in output,
+                   "stopped before its first checkpoint: starting it again" in output,
                    None if killed else proc.returncode, output)
 
 
@@ -255,10 +263,9 @@ def crash_and_resume(run_dir: Path, overrides: list[str],
     logs = run_dir.parent / f"{run_dir.name}.logs"
     logs.mkdir(parents=True, exist_ok=True)
     for n in range(max_attempts):
-        if (run_dir / "checkpoints" / "last.pt").is_file():
+        if has_checkpoint(run_dir) or unstarted_run(run_dir):
             args = [f"resume={run_dir}"]
-        else:  # killed before its first checkpoint: nothing to resume, start over
-            shutil.rmtree(run_dir, ignore_errors=True)
+        else:  # not started, or killed in its start-up: the same command again
             args = [*overrides, f"hydra.run.dir={run_dir}"]
         attempt = run_attempt(args, run_dir, logs / f"attempt_{n:02d}.log", plan(n),
                               iterations, timeout)
@@ -370,7 +377,9 @@ def summary_lines(records: list[RunRecord], wall: float) -> list[str]:
         f"stale locks taken over: "
         f"{sum(a.took_over_lock for r in records for a in r.attempts)}; summaries "
         f"written on resume: "
-        f"{sum(a.wrote_lost_summary for r in records for a in r.attempts)}; "
+        f"{sum(a.wrote_lost_summary for r in records for a in r.attempts)}; runs "
+        f"started again from iteration 0 by resume=: "
+        f"{sum(a.restarted for r in records for a in r.attempts)}; "
         f"wall time {wall / 60:.1f} min",
     ]
     if equal == len(records):

@@ -35,7 +35,7 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 from neural_homeostat.training import factories
 from neural_homeostat.training.config import task_config, validate
 from neural_homeostat.training.evaluate import EvalResult, evaluate, nan_metrics
-from neural_homeostat.training.loggers import RunLogger, make_loggers
+from neural_homeostat.training.loggers import open_loggers
 from neural_homeostat.training.metrics import (batch_episodes, batch_metrics, columns,
                                                eval_keys)
 from neural_homeostat.training.progress_report import (Job, ProgressReport, log_lines,
@@ -112,10 +112,9 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
         seeds = {"seed": int(cfg.seed), "env_root": int(env_root),
                  "train_env": derive_seed(env_root, Stream.TRAIN_ENV, start)}
 
-        lg, resuming = cfg.logger, state is not None
-        logger = RunLogger(run_dir, columns(task.food_kinds), make_loggers(
-            run_dir, run_dir.name, lg.tensorboard, lg.wandb, lg.wandb_project,
-            lg.wandb_offline, resume=resuming), resume_from=start if resuming else None)
+        resuming = state is not None
+        logger = open_loggers(run_dir, cfg, columns(task.food_kinds),
+                              resume_from=start if resuming else None)
         on_failure.append(logger.close)
         if state is None:
             logger.log_hparams(flat(container(cfg)))
@@ -144,11 +143,13 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
                             result = test_runs(done, cfg, eval_env, learner, env_root,
                                                task, device)
                         row.update(result.metrics())
-                    # The row and its checkpoint go together: a Ctrl-C waits for both.
+                    # The row, its checkpoint, then the loggers (see loggers): a
+                    # Ctrl-C waits for all three.
                     with ctrl_c.held():
-                        logger.log(row)
+                        logger.record(row)
                         save(run_dir, progress, learner, cfg, seeds, collector)
                         saved = progress.iteration
+                        logger.publish(row)
                     report.iteration_done(row, progress,
                                           report_line(row, progress, cfg.iterations))
         except BaseException as err:

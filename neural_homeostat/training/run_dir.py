@@ -1,7 +1,8 @@
 """Run directories: one writer at a time, and never into another run's files.
 
 - A new run writes only in a directory that is new, empty, or holds nothing but what
-  Hydra wrote for this very call (``.hydra/``, ``train.log``): a directory with another
+  Hydra wrote (``.hydra/``, ``train.log``: for this very call, or for a start killed
+  before its ``config.yaml``) and a stale lock: a directory with another
   run's files is continued with ``resume=``, never written over (:func:`check_new_run`;
   ``train.py`` checks the directories its command line names before Hydra writes in
   them, :func:`claim_command_line`).
@@ -330,7 +331,15 @@ def _check_unused(key: str, path: Path, resuming: bool) -> None:
     if holder is not None:  # (this very command's resume=, if it holds the lock)
         raise RunDirError(f"{key}={path} is in use by {holder}, which holds "
                           f"{path / LOCK_FILE}")
+    if not resuming and not foreign_files(path, _START_UP_FILES):
+        return  # a start killed in its start-up: Hydra's files, no run's
     raise RunDirError(_taken_message(f"{key}={path}", path, names, resuming))
+
+
+_START_UP_FILES = (*HYDRA_OWN_FILES, LOCK_FILE)
+"""All that a start killed (``kill -9``) in its start-up leaves, before its
+``config.yaml``: a new run may start in such a directory (Hydra writes its files
+again), so that no kill leaves a directory neither a new run nor ``resume=`` takes."""
 
 
 def _live_holder(run_dir: Path) -> Holder | str | None:
@@ -357,7 +366,8 @@ def _new_directory(key: str, path: Path, resuming: bool) -> Iterator[None]:
     ok = False
     try:
         with locked(path):
-            others = foreign_files(path)  # a run that started into it meanwhile
+            # a run that started into it meanwhile
+            others = foreign_files(path, (LOCK_FILE,) if resuming else _START_UP_FILES)
             if others:
                 raise RunDirError(_taken_message(f"{key}={path}", path, others, resuming))
             try:

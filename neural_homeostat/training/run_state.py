@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from neural_homeostat.training import checkpoint as ckpt
 from neural_homeostat.training.collector import BatchCollector
@@ -226,9 +227,52 @@ def open_run(cfg: DictConfig, run_dir: Path, overrides: Sequence[str] = ()
         return cfg, None
     if not has_checkpoint(run_dir) and unstarted_run(run_dir):
         return _restart(cfg, run_dir, overrides), None
-    state = ckpt.load(ckpt.checkpoint_dir(run_dir) / ckpt.LAST)
+    path = ckpt.checkpoint_dir(run_dir) / ckpt.LAST
+    state = ckpt.load(path)
+    check_own_checkpoint(run_dir, state["config"], path)
     _remove_temporaries(run_dir)
     return resumed_config(cfg, state["config"], overrides), state
+
+
+def check_own_checkpoint(run_dir: Path, stored: dict[str, Any], path: Path) -> None:
+    """Before a run resumes: its ``config.yaml`` and the config its checkpoint
+    (``path``) holds must be one run's. A ``config.yaml`` that is missing or damaged (it
+    does not parse, or lost its last line's end to a kill) is written again from the
+    checkpoint, with a warning; one of another run (another task, reward, seed, any
+    value but :data:`RUNTIME_KEYS`) is an error: a checkpoint copied in from elsewhere
+    would continue, and write the summary of, a run that is not this one.
+
+    Raises:
+      CheckpointError: the two are of different runs.
+    """
+    config_file = run_dir / CONFIG_FILE
+    try:
+        text = config_file.read_text()
+        written = OmegaConf.to_container(OmegaConf.create(text)) if text.endswith("\n") \
+            else None
+    except (OSError, ValueError, OmegaConfBaseException):  # (yaml's errors are these)
+        written = None
+    if not isinstance(written, dict):
+        write_text_atomic(config_file, OmegaConf.to_yaml(OmegaConf.create(stored)))
+        log.warning("%s was missing or damaged: written again from the checkpoint's "
+                    "config (%s)", config_file, path)
+        return
+    theirs, mine = (
+        {k: v for k, v in flat(c).items() if k.split(".")[0] not in RUNTIME_KEYS}
+        for c in (stored, written))
+    first = ("env.name", "reward.name", "seed")
+    differ = sorted((k for k in theirs.keys() | mine.keys()
+                     if theirs.get(k, _ABSENT) != mine.get(k, _ABSENT)),
+                    key=lambda k: (k not in first, first.index(k) if k in first else 0, k))
+    if differ:
+        def value(tree: dict[str, Any], k: str) -> str:
+            return repr(tree[k]) if k in tree else "absent"
+        shown = "; ".join(f"{k} is {value(theirs, k)} there and {value(mine, k)} in "
+                          f"{CONFIG_FILE}" for k in differ[:3])
+        more = f" (and {len(differ) - 3} more)" if len(differ) > 3 else ""
+        raise ckpt.CheckpointError(
+            f"{path} is the checkpoint of another run than {config_file}: {shown}{more};"
+            f" a run continues only from its own checkpoint")
 
 
 def _restart(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> DictConfig:
@@ -377,6 +421,7 @@ def report_line(row: dict[str, Any], progress: Progress, iterations: int) -> str
 
 
 __all__ = ["CONFIG_FILE", "Counters", "Progress", "RUNTIME_KEYS", "begin",
+           "check_own_checkpoint",
            "checkpoint_payload", "container", "flat", "given_keys", "open_run",
            "report_line", "restore", "restore_collector", "resumed_config",
            "run_directory", "save", "summary", "unsaved_start"]

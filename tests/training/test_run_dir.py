@@ -238,7 +238,7 @@ def test_a_resume_that_names_its_own_task_is_no_error(compose_config, stored, ca
 def test_resuming_metrics_csv_drops_a_row_a_kill_cut_short(tmp_path):
     path = tmp_path / "metrics.csv"
     path.write_text("iteration,frames,loss\n1,256,0.5\n2,512,0.25\n3,76")
-    csv_log = MetricsCSV(path, ("iteration", "frames", "loss"), resume_from=3)
+    csv_log = MetricsCSV(path, ("iteration", "frames", "loss"), resume_from=2)
     csv_log.write({"iteration": 3, "frames": 768, "loss": 0.125})
     csv_log.close()
     assert path.read_text().splitlines() == [

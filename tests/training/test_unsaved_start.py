@@ -7,6 +7,7 @@ from __future__ import annotations
 import errno
 import os
 import shutil
+import socket
 import subprocess
 import sys
 import textwrap
@@ -30,8 +31,8 @@ def ctrl_c(*args, **kwargs):
 
 
 # (what is patched, right after config.yaml is written, and what it raises)
-STOPS = [("RunLogger", ctrl_c, KeyboardInterrupt),
-         ("RunLogger", full_disk, OSError),
+STOPS = [("open_loggers", ctrl_c, KeyboardInterrupt),
+         ("open_loggers", full_disk, OSError),
          ("save", ctrl_c, KeyboardInterrupt),
          ("save", full_disk, OSError)]
 STOP_IDS = [f"{what} {stop.__name__}" for what, stop, _ in STOPS]
@@ -105,7 +106,7 @@ def _train_py(run: Path, stop: str) -> subprocess.CompletedProcess:
             raise KeyboardInterrupt
         def full_disk(*args, **kwargs):
             raise OSError(errno.ENOSPC, "No space left on device", "metrics.csv")
-        loop.RunLogger = {stop}
+        loop.open_loggers = {stop}
         sys.argv = ["train.py", "experiment=tiny", "hydra.run.dir={run}"]
         runpy.run_path({str(ROOT / 'train.py')!r}, run_name="__main__")
         """)
@@ -134,7 +135,7 @@ def _killed_after_config_yaml(run: Path) -> None:
         from neural_homeostat.training import loop
         def killed(*args, **kwargs):
             os.kill(os.getpid(), signal.SIGKILL)
-        loop.RunLogger = killed
+        loop.open_loggers = killed
         sys.argv = ["train.py", "experiment=tiny", "hydra.run.dir={run}"]
         runpy.run_path({str(ROOT / 'train.py')!r}, run_name="__main__")
         """)
@@ -183,3 +184,19 @@ def test_resume_refuses_a_run_whose_checkpoints_are_gone_but_whose_rows_are_not(
     assert done.returncode == 2
     assert done.stderr.strip().splitlines()[-1].startswith("error: no checkpoint at")
     assert (run / "metrics.csv").read_text() == metrics
+
+
+def test_a_start_killed_in_its_start_up_leaves_a_directory_a_new_run_takes(tmp_path):
+    """kill -9 before ``config.yaml``: Hydra's files and a stale lock are all there is
+    (what such a kill leaves, see the crash test); the same command again runs."""
+    run = tmp_path / "run"
+    (run / ".hydra").mkdir(parents=True)
+    (run / ".hydra" / "overrides.yaml").write_text("- experiment=tiny\n")
+    (run / "train.log").write_text("")
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True).stdout.strip()
+    (run / ".lock").write_text(f"{dead} {socket.gethostname()}\n")
+    done = _run_train("experiment=tiny", f"hydra.run.dir={run}")
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert list(pd.read_csv(run / "metrics.csv")["iteration"]) == [1, 2]
+    assert not (run / ".lock").exists()
