@@ -72,7 +72,7 @@ def make_policy(cfg: RolloutConfig, env) -> Callable[[dict], np.ndarray]:
     if cfg.policy == "checkpoint":
         if not cfg.checkpoint:
             raise UsageError("policy=checkpoint needs checkpoint=PATH")
-        from neural_homeostat.experiments.agent import load_agent
+        from neural_homeostat.experiments.driving.agent import load_agent
         agent = load_agent(cfg.checkpoint, task=cfg.task)
         return agent.composer_policy(seed=cfg.seed)
     if cfg.policy == "pretrained":

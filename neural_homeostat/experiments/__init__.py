@@ -24,8 +24,28 @@
 =====================================================  ==================================
 
 Every command takes ``out=FOLDER`` and ``progress=false``, and ``-h`` lists its
-options. Data flow: :mod:`.agent` reads a run (checkpoint and config),
-:mod:`.transforms` clamps or perturbs the batched environment, :mod:`.runner` steps
-and records, the command writes CSV/NPZ/JSON, :mod:`.results` reads them back and
-:mod:`.plots` draws them; the notebooks in ``notebooks/`` do the last two only.
+options.
+
+The folder shows three kinds of module:
+
+- **the commands**, one module each, here at the top so that their names stay
+  ``python -m neural_homeostat.experiments.<command>`` (the name each records in its
+  ``command.json``); :mod:`.common` is what they share (output folder,
+  ``command.json``, progress bar);
+- :mod:`.driving`: what steps a trained agent, for the commands that run one —
+  :mod:`.driving.agent` reads a run (checkpoint and config), :mod:`.driving.transforms`
+  clamps or perturbs the batched environment, :mod:`.driving.runner` steps and
+  records;
+- :mod:`.analysis`: what reads the written files back and draws them —
+  :mod:`.analysis.results` reads a command's CSV/NPZ/JSON, :mod:`.analysis.plots`
+  draws every figure, :mod:`.analysis.table` builds the results table. The notebooks
+  in ``notebooks/`` use this package only.
+
+:mod:`.runs` reads training run directories (config, metrics, summary) for
+``sweep_report``, ``figures`` and the results table; it is to move into a package of
+its own that owns a run's files.
+
+A command never imports another's internals: what two commands share lives in
+:mod:`.driving` or :mod:`.analysis`. (``choice`` runs the ``clamping`` command itself,
+through its config and entry function, and reduces its result to one number.)
 """

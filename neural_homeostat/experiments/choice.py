@@ -9,11 +9,11 @@ nutrients the policy sees clamped on the ``grid`` x ``grid`` lattice, ``trials``
 trials per cell. The answer is P(the lacking colour is eaten first | a meal) in the
 cells where one clamped nutrient is at least 1.0 below the other (chance: 0.5), with
 its count and 95 % Wilson interval, and P(a meal) in those cells
-(:func:`~neural_homeostat.experiments.results.choice_by_need`).
+(:func:`~neural_homeostat.experiments.analysis.results.choice_by_need`).
 
 Thermal: the Fig. 5 b, c clamp; the answer is the late motor RMS clamped hot over
 clamped cold (the paper's agent: below 1, it moves less when it feels hot;
-:func:`~neural_homeostat.experiments.results.thermal_response`).
+:func:`~neural_homeostat.experiments.analysis.results.thermal_response`).
 
 Writes the clamping files and ``choice.json`` into ``out``. Any option of the
 clamping command may be given (``trials=100`` is the paper's count).
@@ -28,7 +28,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from neural_homeostat.cli import parse_args, run_main
-from neural_homeostat.experiments import common, results
+from neural_homeostat.experiments import common
+from neural_homeostat.experiments.analysis import results
 from neural_homeostat.experiments.clamping import ClampingConfig, clamping
 
 CHOICE_FILE = "choice.json"

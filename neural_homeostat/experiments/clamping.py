@@ -5,8 +5,8 @@
 
 The protocol follows the agents' task (``protocol=auto``); the results of several
 agents are kept apart and averaged. The policy reads clamped values through
-:class:`~neural_homeostat.experiments.transforms.ClampInteroception` while the body's
-true state keeps evolving and still decides death.
+:class:`~neural_homeostat.experiments.driving.transforms.ClampInteroception` while
+the body's true state keeps evolving and still decides death.
 
 **TRP (Fig. 4, SPEC 6).** Both nutrients the policy sees are held at each point of a
 ``grid`` x ``grid`` lattice over [-1, 1]^2. A trial starts with the walker at the
@@ -48,10 +48,12 @@ import pandas as pd
 import torch
 
 from neural_homeostat.cli import parse_args, run_main
-from neural_homeostat.experiments import common, plots, results
-from neural_homeostat.experiments.agent import Agent, AgentError, load_agents
-from neural_homeostat.experiments.runner import Stepper, first_episode_mask, record
-from neural_homeostat.experiments.transforms import ClampInteroception
+from neural_homeostat.experiments import common
+from neural_homeostat.experiments.analysis import plots, results
+from neural_homeostat.experiments.driving.agent import Agent, AgentError, load_agents
+from neural_homeostat.experiments.driving.runner import (Stepper, first_episode_mask,
+                                                         record)
+from neural_homeostat.experiments.driving.transforms import ClampInteroception
 
 TRP_FIGURE, THERMAL_FIGURE = "trp_clamping.png", "thermal_clamping.png"
 END_MEAL, END_TIMEOUT, END_DEATH = "meal", "timeout", "death"
@@ -236,7 +238,7 @@ class _QueueBar:
 
 def _trial_part(source: str, cfg: ClampingConfig, part: int, parts: int) -> pd.DataFrame:
     """One worker's share of one agent's trials (runs in a worker process)."""
-    from neural_homeostat.experiments.agent import load_agent
+    from neural_homeostat.experiments.driving.agent import load_agent
     return trp_trials(load_agent(source), cfg, _QueueBar(), part, parts)
 
 

@@ -26,7 +26,7 @@ def check_options(cfg: Any) -> Any:
     ``exploration`` field, where the command has one); returns ``cfg``."""
     exploration = getattr(cfg, "exploration", None)
     if exploration is not None:
-        from neural_homeostat.experiments.agent import exploration_type
+        from neural_homeostat.experiments.driving.agent import exploration_type
         exploration_type(exploration)
     return cfg
 

@@ -32,8 +32,9 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from neural_homeostat.cli import parse_args, run_main
-from neural_homeostat.experiments import common, plots, results
-from neural_homeostat.experiments.agent import load_agent
+from neural_homeostat.experiments import common
+from neural_homeostat.experiments.analysis import plots, results
+from neural_homeostat.experiments.driving.agent import load_agent
 from neural_homeostat.training import EvalResult, run_episodes
 
 FIGURE_FILE = "eval.png"

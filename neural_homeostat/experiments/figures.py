@@ -7,7 +7,7 @@ from the committed run files.
 ``results`` is a folder of training runs, each a folder holding the ``config.yaml``,
 ``metrics.csv`` and (once finished) ``summary.json`` that ``train.py`` wrote into its
 run directory, plus ``manifest.csv`` (per run: folder, command, commit, machine, wall
-time; :data:`~neural_homeostat.experiments.results.MANIFEST_COLUMNS`) and
+time; :data:`~neural_homeostat.experiments.analysis.results.MANIFEST_COLUMNS`) and
 ``random_policy.csv`` (the random policy's episodes, written by
 ``experiments.random_policy out=...``). Both are optional: without the manifest the
 command warns, without the random policy there is no reference line and no verdict.
@@ -21,7 +21,7 @@ a non-default climate is appended, e.g. ``thermal-sunny``):
   policy's mean length as a dashed line (the paper's Fig. 3 and 5, top);
 - ``<task>_frames.png``: the same against frames (environment steps);
 
-and into ``table`` (default ``<results>``) the results table (:mod:`.table`):
+and into ``table`` (default ``<results>``) the results table (:mod:`.analysis.table`):
 ``table.md`` (for the README), ``table.csv`` (the same rows at full precision) and
 ``table_runs.csv`` (each run at its final evaluation, with its manifest entry).
 
@@ -40,7 +40,8 @@ from typing import Any, Optional, Sequence
 import pandas as pd
 
 from neural_homeostat.cli import parse_args, run_main
-from neural_homeostat.experiments import common, plots, results, table
+from neural_homeostat.experiments import common
+from neural_homeostat.experiments.analysis import plots, results, table
 from neural_homeostat.experiments.runs import FRAMES, Run, curves, read_runs
 
 FIGURES_FOLDER = "figures"

@@ -5,10 +5,10 @@
 
 Each condition adds (or removes) heat from the body once, ``at_step`` control steps
 into the run, through
-:class:`~neural_homeostat.experiments.transforms.HeatPerturbation`; the unperturbed
-condition runs beside them. ``delta_celsius`` gives the size of each kick as the change
-of core temperature it causes at once (joules = delta x the body's heat capacity,
-714.78 J/K by default); the joules are recorded too. ``runs`` runs per condition and
+:class:`~neural_homeostat.experiments.driving.transforms.HeatPerturbation`; the
+unperturbed condition runs beside them. ``delta_celsius`` gives the size of each kick
+as the change of core temperature it causes at once (joules = delta x the body's heat
+capacity, 714.78 J/K by default); the joules are recorded too. ``runs`` runs per condition and
 agent, ``steps`` control steps each, all batched in one environment (the default,
 3 x 5 runs x 4,000 steps, takes a minute or two on a laptop). Writes into ``out``:
 
@@ -30,10 +30,11 @@ import numpy as np
 
 from neural_homeostat.cli import parse_args, run_main
 from neural_homeostat.composer.tasks.thermal import heat_model
-from neural_homeostat.experiments import common, plots, results
-from neural_homeostat.experiments.agent import load_agents
+from neural_homeostat.experiments import common
+from neural_homeostat.experiments.analysis import plots, results
+from neural_homeostat.experiments.driving.agent import load_agents
 from neural_homeostat.experiments.clamping import thermal_runs
-from neural_homeostat.experiments.transforms import HeatPerturbation
+from neural_homeostat.experiments.driving.transforms import HeatPerturbation
 
 FIGURE_FILE = "perturbation.png"
 

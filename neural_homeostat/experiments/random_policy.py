@@ -13,8 +13,8 @@ Actions are drawn from U(-1, 1) per dimension, from a random state of their own
 would see. ``climate`` applies to the thermal task only. Steps per second count the
 time spent inside ``env.step`` only, resets excluded. ``out=FILE`` also writes every
 episode as a row of a CSV file
-(:data:`neural_homeostat.experiments.results.RANDOM_POLICY_COLUMNS`): the reference
-that :mod:`.figures` draws and tabulates.
+(:data:`neural_homeostat.experiments.analysis.results.RANDOM_POLICY_COLUMNS`): the
+reference that :mod:`.figures` draws and tabulates.
 """
 
 from __future__ import annotations
@@ -38,7 +38,8 @@ from neural_homeostat import cli  # noqa: E402
 from neural_homeostat.homeostasis.rewards import PAPER_REWARDS  # noqa: E402
 from neural_homeostat.composer.tasks.config import CLIMATES  # noqa: E402
 from neural_homeostat.registry import task_names  # noqa: E402
-from neural_homeostat.experiments.results import RANDOM_POLICY_COLUMNS  # noqa: E402
+from neural_homeostat.experiments.analysis.results import (  # noqa: E402
+    RANDOM_POLICY_COLUMNS)
 
 
 @dataclasses.dataclass

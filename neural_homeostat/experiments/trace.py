@@ -9,7 +9,8 @@ the figure marks each death. Writes into ``out``:
 
 - ``trace.npz``: per step the true interoception, the torso position, the meals per
   colour, the actions, their motor RMS, the reward, the episode ends, and for the
-  thermal task the core temperature in Celsius (see :func:`~neural_homeostat.experiments.results.load_trace`);
+  thermal task the core temperature in Celsius (see
+  :func:`~neural_homeostat.experiments.analysis.results.load_trace`);
 - ``meals.csv``: one row per ball eaten (step, colour, position);
 - ``trace.png``: the trajectory with meals marked by colour, and the interoception over
   time (temperature in Celsius for the thermal task).
@@ -26,9 +27,10 @@ import pandas as pd
 import torch
 
 from neural_homeostat.cli import parse_args, run_main
-from neural_homeostat.experiments import common, plots, results
-from neural_homeostat.experiments.agent import load_agent
-from neural_homeostat.experiments.runner import record
+from neural_homeostat.experiments import common
+from neural_homeostat.experiments.analysis import plots, results
+from neural_homeostat.experiments.driving.agent import load_agent
+from neural_homeostat.experiments.driving.runner import record
 
 FIGURE_FILE = "trace.png"
 

@@ -2,10 +2,11 @@
 
     python -m neural_homeostat.rollout task=trp policy=pretrained video=trp.mp4
 
-Each file is a policy file (:func:`neural_homeostat.experiments.agent.save_policy`)
-made from one of the runs committed under ``results/``; :func:`load` returns it as an
-:class:`~neural_homeostat.experiments.agent.Agent` whose ``provenance`` names the run,
-its frames and its final test episode length.
+Each file is a policy file
+(:func:`neural_homeostat.experiments.driving.agent.save_policy`) made from one of the
+runs committed under ``results/``; :func:`load` returns it as an
+:class:`~neural_homeostat.experiments.driving.agent.Agent` whose ``provenance`` names
+the run, its frames and its final test episode length.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ FILES = {"trp": "trp_shaped.pt", "thermal": "thermal_shaped.pt"}
 
 def path(task: str) -> Path:
     """The policy file of ``task``'s pretrained agent; one clear error if none ships."""
-    from neural_homeostat.experiments.agent import AgentError
+    from neural_homeostat.experiments.driving.agent import AgentError
 
     if task not in FILES:
         raise AgentError(f"no pretrained agent for task {task!r}; there are: "
@@ -33,7 +34,7 @@ def path(task: str) -> Path:
 
 def load(task: str):
     """The pretrained agent of ``task``."""
-    from neural_homeostat.experiments.agent import load_agent
+    from neural_homeostat.experiments.driving.agent import load_agent
 
     return load_agent(path(task), task=task)
 

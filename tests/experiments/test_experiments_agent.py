@@ -11,7 +11,7 @@ import torch
 import neural_homeostat as nh
 from neural_homeostat import rollout
 from neural_homeostat.experiments import perturbation
-from neural_homeostat.experiments.agent import AgentError, load_agent, load_agents
+from neural_homeostat.experiments.driving.agent import AgentError, load_agent, load_agents
 from neural_homeostat.training import checkpoint as ckpt
 
 

@@ -8,7 +8,8 @@ import math
 import pandas as pd
 import pytest
 
-from neural_homeostat.experiments import choice, results
+from neural_homeostat.experiments import choice
+from neural_homeostat.experiments.analysis import results
 
 
 def trial(blue: float, red: float, end: str = "meal", eaten_blue: float = 1.0) -> dict:

@@ -10,7 +10,7 @@ import pytest
 import torch
 from tensordict.nn import TensorDictModuleBase
 
-from neural_homeostat.experiments.agent import load_agent
+from neural_homeostat.experiments.driving.agent import load_agent
 from neural_homeostat.experiments.clamping import (ClampingConfig, cell_probabilities,
                                                    circle_layout, grid_values, trp_trials)
 
@@ -113,7 +113,8 @@ def test_the_circle_layout_draws_uniform_angles_at_the_radius():
 
 def test_worker_processes_share_the_trials_and_the_results_stay_whole(tiny_runs,
                                                                       tmp_path, command):
-    from neural_homeostat.experiments import clamping, results
+    from neural_homeostat.experiments import clamping
+    from neural_homeostat.experiments.analysis import results
     trp = tiny_runs["trp"]
     assert command(clamping.main, f"run={trp},{trp}", "grid=2", "trials=3", "workers=2",
                    "radius=0.5", "n_red=0", "max_steps=4", f"out={tmp_path}",

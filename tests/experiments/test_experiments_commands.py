@@ -8,7 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from neural_homeostat.experiments import evaluate, results, trace
+from neural_homeostat.experiments import evaluate, trace
+from neural_homeostat.experiments.analysis import results
 from neural_homeostat.experiments.common import COMMAND_FILE
 
 FIGURES = {"evaluate": ["eval.png"], "sweep_report": ["sweep.png"], "trace": ["trace.png"],

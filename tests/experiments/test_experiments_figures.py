@@ -17,7 +17,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from neural_homeostat.experiments import figures, results, table
+from neural_homeostat.experiments import figures
+from neural_homeostat.experiments.analysis import results, table
 from neural_homeostat.training.metrics import columns
 
 REPO_RESULTS = Path(__file__).resolve().parents[2] / "results"
@@ -343,7 +344,7 @@ def test_readme_shows_the_committed_table_row_for_row():
 def test_coinciding_curves_of_different_rewards_differ_in_line_style_and_marker():
     from matplotlib.figure import Figure
 
-    from neural_homeostat.experiments import plots
+    from neural_homeostat.experiments.analysis import plots
 
     iterations = np.arange(1, 31)
     curves = pd.concat([pd.DataFrame({

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from neural_homeostat.experiments import results, sweep_report
+from neural_homeostat.experiments import sweep_report
+from neural_homeostat.experiments.analysis import results
 from neural_homeostat.experiments.runs import find_run_dirs
 
 

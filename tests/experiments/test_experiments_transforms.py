@@ -9,9 +9,10 @@ import pytest
 import torch
 from tensordict.nn import TensorDictModuleBase
 
-from neural_homeostat.experiments.agent import load_agent
-from neural_homeostat.experiments.runner import Stepper, record
-from neural_homeostat.experiments.transforms import ClampInteroception, HeatPerturbation
+from neural_homeostat.experiments.driving.agent import load_agent
+from neural_homeostat.experiments.driving.runner import Stepper, record
+from neural_homeostat.experiments.driving.transforms import (ClampInteroception,
+                                                             HeatPerturbation)
 
 
 class Spy(TensorDictModuleBase):

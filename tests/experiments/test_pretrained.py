@@ -9,7 +9,7 @@ import pytest
 
 import neural_homeostat
 from neural_homeostat import pretrained
-from neural_homeostat.experiments.agent import AgentError, load_agent, save_policy
+from neural_homeostat.experiments.driving.agent import AgentError, load_agent, save_policy
 
 
 def test_a_policy_file_acts_exactly_as_the_checkpoint_it_came_from(tiny_runs, tmp_path):

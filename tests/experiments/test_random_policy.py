@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from neural_homeostat.cli import UsageError
-from neural_homeostat.experiments import random_policy, results
+from neural_homeostat.experiments import random_policy
+from neural_homeostat.experiments.analysis import results
 
 
 def test_random_policy_runs_every_task_and_climate_combination_once(capsys):

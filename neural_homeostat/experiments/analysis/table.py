@@ -1,6 +1,6 @@
 """The results table: per task and reward, how long the trained agents live.
 
-Every number comes from the run directories (:mod:`.runs`) and the random policy's
+Every number comes from the run directories (:mod:`..runs`) and the random policy's
 episodes (``random_policy.csv``):
 
 - Each run enters at its **final evaluation**, the last iteration of ``metrics.csv``

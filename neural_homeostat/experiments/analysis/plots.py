@@ -1,7 +1,7 @@
 """Every figure of the experiments, drawn from the data the commands write.
 
-Each function takes what the matching ``load`` function returns (e.g.
-:func:`neural_homeostat.experiments.trace.load`) and returns a
+Each function takes what the matching ``load`` function of :mod:`.results` returns
+(e.g. :func:`~neural_homeostat.experiments.analysis.results.load_trace`) and returns a
 :class:`matplotlib.figure.Figure`. Figures are built without ``pyplot``, so they draw
 headless (Agg) from the commands and display inline in the notebooks; :func:`save`
 writes a PNG.

@@ -2,8 +2,8 @@
 
 Every command writes its data into its ``out`` folder; the functions here read a
 folder back into plain arrays and DataFrames, which is what
-:mod:`neural_homeostat.experiments.plots` draws and what the notebooks show. They are
-light to import, so a notebook starts in a second or two.
+:mod:`neural_homeostat.experiments.analysis.plots` draws and what the notebooks show.
+They are light to import, so a notebook starts in a second or two.
 
 =========================  ===========================================================
 command                    files (besides ``command.json`` and the figure)
