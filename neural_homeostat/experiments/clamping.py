@@ -51,8 +51,8 @@ from neural_homeostat.cli import parse_args, run_main
 from neural_homeostat.experiments import common
 from neural_homeostat.experiments.analysis import plots, results
 from neural_homeostat.experiments.driving.agent import Agent, AgentError, load_agents
-from neural_homeostat.experiments.driving.runner import (Stepper, first_episode_mask,
-                                                         record)
+from neural_homeostat.experiments.driving.runner import Stepper
+from neural_homeostat.experiments.driving.thermal import agent_fields, thermal_conditions
 from neural_homeostat.experiments.driving.transforms import ClampInteroception
 
 TRP_FIGURE, THERMAL_FIGURE = "trp_clamping.png", "thermal_clamping.png"
@@ -328,37 +328,6 @@ def condition_label(value: float) -> str:
     return f"clamped ({value:+.2f})"
 
 
-def thermal_runs(agent: Agent, transforms: Sequence, n_conditions: int, runs: int,
-                 steps: int, seed: int, exploration: str, climate: Optional[str],
-                 bar=None) -> dict[str, np.ndarray]:
-    """Records ``n_conditions * runs`` environments (condition-major) for ``steps``.
-
-    Returns arrays ``(C, R, T)``: ``temperature`` (true, normalised),
-    ``temperature_celsius``, ``observed_temperature``, ``nutrient``, ``motor_rms`` and
-    ``alive`` (False from a run's first death on; the other arrays hold NaN there).
-    """
-    overrides = {"climate": climate} if climate else {}
-    env = agent.make_env(n_conditions * runs, seed=seed, transforms=transforms,
-                         **overrides)
-    torch.manual_seed(seed)
-    rec = record(env, agent.policy(exploration), steps, bar)
-    env.close()
-    names = list(agent.interoception_names)
-    ti, ni = names.index("temperature"), names.index("nutrient")
-    alive = first_episode_mask(rec["done"])  # the ending step still belongs to it
-    arrays = {"temperature": rec["interoception"][..., ti],
-              "temperature_celsius": rec["temperature_celsius"],
-              "observed_temperature": rec["observed"][..., ti],
-              "nutrient": rec["interoception"][..., ni],
-              "motor_rms": rec["motor_rms"]}
-    out = {}
-    for key, value in arrays.items():
-        value = np.where(alive, value.astype(np.float64), np.nan)
-        out[key] = value.T.reshape(n_conditions, runs, steps)
-    out["alive"] = alive.T.reshape(n_conditions, runs, steps)
-    return out
-
-
 def run_thermal(agents: Sequence[Agent], cfg: ClampingConfig, out: Path
                 ) -> dict[str, Any]:
     """The thermal protocol: the unclamped and each clamped condition, ``cfg.runs``
@@ -366,26 +335,22 @@ def run_thermal(agents: Sequence[Agent], cfg: ClampingConfig, out: Path
     common.positive("runs", cfg.runs)
     common.positive("steps", cfg.steps)
     values = [math.nan, *[float(v) for v in cfg.values]]
-    parts = []
+
+    def clamp(agent: Agent) -> ClampInteroception:
+        """Condition ``c``'s runs see the temperature held at ``values[c]``."""
+        ti = list(agent.interoception_names).index("temperature")
+        rows = np.full((len(values) * cfg.runs, agent.n_intero), math.nan)
+        for c, v in enumerate(values):
+            rows[c * cfg.runs:(c + 1) * cfg.runs, ti] = v
+        return ClampInteroception(agent.n_intero, rows)
+
     with common.progress(cfg.steps * len(agents), "thermal clamping", cfg.progress) as bar:
-        for agent in agents:
-            ti = list(agent.interoception_names).index("temperature")
-            clamp_rows = np.full((len(values) * cfg.runs, agent.n_intero), math.nan)
-            for c, v in enumerate(values):
-                clamp_rows[c * cfg.runs:(c + 1) * cfg.runs, ti] = v
-            clamp = ClampInteroception(agent.n_intero, clamp_rows)
-            parts.append(thermal_runs(agent, [clamp], len(values), cfg.runs, cfg.steps,
-                                      cfg.seed, cfg.exploration, cfg.climate, bar))
-    arrays = {k: np.concatenate([p[k] for p in parts], axis=1) for k in parts[0]}
-    task = agents[0].task_config
+        arrays = thermal_conditions(agents, clamp, len(values), cfg.runs, cfg.steps,
+                                    cfg.seed, cfg.exploration, cfg.climate, bar)
     np.savez_compressed(
         out / results.THERMAL_FILE, **arrays, values=np.asarray(values),
         labels=np.asarray([condition_label(v) for v in values]),
-        agent=np.repeat(np.arange(len(agents)), cfg.runs),
-        setpoint_celsius=np.asarray((task.temperature_low + task.temperature_high) / 2),
-        temperature_range_celsius=np.asarray([task.temperature_low,
-                                              task.temperature_high]),
-        agents=np.asarray([str(a.source) for a in agents]))
+        **agent_fields(agents, cfg.runs))
     data = results.load_thermal_clamping(out)
     results.thermal_summary(data).to_csv(out / results.THERMAL_TABLE, index=False)
     plots.save(plots.thermal_clamping_figure(data), out / THERMAL_FIGURE)

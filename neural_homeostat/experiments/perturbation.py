@@ -32,8 +32,8 @@ from neural_homeostat.cli import parse_args, run_main
 from neural_homeostat.composer.tasks.thermal import heat_model
 from neural_homeostat.experiments import common
 from neural_homeostat.experiments.analysis import plots, results
-from neural_homeostat.experiments.driving.agent import load_agents
-from neural_homeostat.experiments.clamping import thermal_runs
+from neural_homeostat.experiments.driving.agent import Agent, load_agents
+from neural_homeostat.experiments.driving.thermal import agent_fields, thermal_conditions
 from neural_homeostat.experiments.driving.transforms import HeatPerturbation
 
 FIGURE_FILE = "perturbation.png"
@@ -83,23 +83,19 @@ def perturbation(cfg: PerturbationConfig) -> dict[str, Any]:
     deltas = [0.0, *[float(d) for d in cfg.delta_celsius]]
     capacity = float(heat_model(agents[0].task_config).heat_capacity)
     joules = np.asarray(deltas) * capacity
-    parts = []
+
+    def kick(_agent: Agent) -> HeatPerturbation:
+        """Condition ``c``'s runs get ``joules[c]`` at ``at_step``."""
+        return HeatPerturbation(cfg.at_step, np.repeat(joules, cfg.runs))
+
     with common.progress(cfg.steps * len(agents), "perturbation", cfg.progress) as bar:
-        for agent in agents:
-            heat = HeatPerturbation(cfg.at_step, np.repeat(joules, cfg.runs))
-            parts.append(thermal_runs(agent, [heat], len(deltas), cfg.runs, cfg.steps,
-                                      cfg.seed, cfg.exploration, cfg.climate, bar))
-    arrays = {k: np.concatenate([p[k] for p in parts], axis=1) for k in parts[0]}
-    task = agents[0].task_config
+        arrays = thermal_conditions(agents, kick, len(deltas), cfg.runs, cfg.steps,
+                                    cfg.seed, cfg.exploration, cfg.climate, bar)
     np.savez_compressed(
-        out / results.PERTURBATION_FILE, **arrays, delta_celsius=np.asarray(deltas), joules=joules,
-        labels=np.asarray([condition_label(d) for d in deltas]),
+        out / results.PERTURBATION_FILE, **arrays, delta_celsius=np.asarray(deltas),
+        joules=joules, labels=np.asarray([condition_label(d) for d in deltas]),
         at_step=np.asarray(cfg.at_step), heat_capacity=np.asarray(capacity),
-        agent=np.repeat(np.arange(len(agents)), cfg.runs),
-        setpoint_celsius=np.asarray((task.temperature_low + task.temperature_high) / 2),
-        temperature_range_celsius=np.asarray([task.temperature_low,
-                                              task.temperature_high]),
-        agents=np.asarray([str(a.source) for a in agents]))
+        **agent_fields(agents, cfg.runs))
     data = results.load_perturbation(out)
     results.perturbation_summary(data).to_csv(out / results.PERTURBATION_TABLE, index=False)
     plots.save(plots.perturbation_figure(data), out / FIGURE_FILE)
