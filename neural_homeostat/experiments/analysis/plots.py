@@ -9,10 +9,11 @@ writes a PNG.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -176,52 +177,71 @@ def curve_panel(ax, curves: pd.DataFrame, column: str, x: str = "iteration") -> 
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
 
 
-def sweep_figure(data: Mapping[str, pd.DataFrame], length: str = "eval") -> Figure:
-    """Fig. 3 / 5 top: average episode length and cumulative deaths per iteration.
+@dataclasses.dataclass(frozen=True)
+class CurvePanel:
+    """One panel of :func:`training_figure`: a column of the curves and its heading."""
 
-    A thin line per run (seed), a thick line for the mean over the runs of a reward
-    that logged that iteration.
-    """
-    curves = data["curves"]
-    column = {"eval": "eval_length", "train": "train_length"}[length]
-    fig = Figure(figsize=(11, 4.2), layout="constrained")
-    ax_len, ax_death = fig.subplots(1, 2)
-    curve_panel(ax_len, curves, column)
-    curve_panel(ax_death, curves, "deaths_cumulative")
-    ax_len.set(ylabel="average episode length (control steps)",
-               title=f"episode length ({'test runs' if length == 'eval' else 'training'})")
-    ax_death.set(ylabel="cumulative deaths (resets)",
-                 title="deaths during training (lower is better)")
-    ax_len.legend(fontsize=8)
-    return fig
+    column: str
+    """A column of :func:`neural_homeostat.experiments.runs.curves`' table."""
+    title: str
+
+    @property
+    def is_length(self) -> bool:
+        """An episode-length panel (the random policy's reference is drawn on it)."""
+        return self.column != "deaths_cumulative"
+
+    @property
+    def ylabel(self) -> str:
+        return ("average episode length (control steps)" if self.is_length
+                else "cumulative deaths (resets)")
+
+
+DEATHS_PANEL = CurvePanel("deaths_cumulative", "deaths during training (lower is better)")
+RESULTS_PANELS = (CurvePanel("eval_length", "test episodes (stochastic actions)"),
+                  CurvePanel("train_length", "training episodes"), DEATHS_PANEL)
+"""The results' figure (the ``figures`` command): test length, training length, deaths."""
+SWEEP_PANELS = {"eval": (CurvePanel("eval_length", "episode length (test runs)"),
+                         DEATHS_PANEL),
+                "train": (CurvePanel("train_length", "episode length (training)"),
+                          DEATHS_PANEL)}
+"""The sweep report's figure, by the length it plots: that length, and deaths."""
+RESULTS_SIZE, SWEEP_SIZE = (15, 4.4), (11, 4.2)
+"""Figure sizes in inches of the two layouts."""
 
 
 def training_figure(curves: pd.DataFrame, x: str = "iteration",
-                    reference: float | None = None, title: str = "") -> Figure:
-    """Fig. 3 / 5 top for one task: test-episode length, training-episode length and
-    cumulative deaths against ``x`` (``iteration`` or ``frames``), per reward.
+                    reference: float | None = None, title: str = "",
+                    panels: Sequence[CurvePanel] = RESULTS_PANELS,
+                    size: tuple[float, float] = RESULTS_SIZE) -> Figure:
+    """Fig. 3 / 5 top: training curves against ``x`` (``iteration`` or ``frames``),
+    one :func:`curve_panel` per entry of ``panels``, a group (reward) per line.
 
-    ``reference`` (control steps), when given, is drawn on both length panels as the
-    random policy's mean episode length.
+    The one drawer of training curves: the ``figures`` command draws the results'
+    three panels (:data:`RESULTS_PANELS`) per task, the sweep report two
+    (:func:`sweep_figure`) for the whole sweep. ``reference`` (control steps), when
+    given, is drawn on every length panel as the random policy's mean episode length;
+    the first panel carries the legend.
     """
-    fig = Figure(figsize=(15, 4.4), layout="constrained")
-    axes = fig.subplots(1, 3)
-    panels = (("eval_length", "test episodes (stochastic actions)"),
-              ("train_length", "training episodes"),
-              ("deaths_cumulative", "deaths during training (lower is better)"))
-    for ax, (column, heading) in zip(axes, panels):
-        curve_panel(ax, curves, column, x)
-        ax.set_title(heading)
-    for ax in axes[:2]:
-        ax.set_ylabel("average episode length (control steps)")
-        if reference is not None and math.isfinite(reference):
+    fig = Figure(figsize=size, layout="constrained")
+    axes = fig.subplots(1, len(panels))
+    for ax, panel in zip(axes, panels):
+        curve_panel(ax, curves, panel.column, x)
+        ax.set_title(panel.title)
+        ax.set_ylabel(panel.ylabel)
+        if panel.is_length and reference is not None and math.isfinite(reference):
             ax.axhline(reference, color="0.3", ls="--", lw=1.2,
                        label=f"random policy ({reference:,.0f})")
-    axes[2].set_ylabel("cumulative deaths (resets)")
     axes[0].legend(fontsize=8)
     if title:
         fig.suptitle(title)
     return fig
+
+
+def sweep_figure(data: Mapping[str, pd.DataFrame], length: str = "eval") -> Figure:
+    """The sweep report's figure (Fig. 3 / 5 top): average episode length (``eval``:
+    test runs, ``train``: training) and cumulative deaths per iteration, drawn by
+    :func:`training_figure` from :func:`~.results.load_sweep`'s data."""
+    return training_figure(data["curves"], panels=SWEEP_PANELS[length], size=SWEEP_SIZE)
 
 
 # ------------------------------------------------------------------------ trace
@@ -371,8 +391,9 @@ def perturbation_figure(data: Mapping[str, Any], window: int = 200) -> Figure:
     return fig
 
 
-__all__ = ["END_COLOURS", "KIND_COLOURS", "REWARD_COLOURS", "REWARD_STYLES", "X_LABELS",
-           "curve_panel",
+__all__ = ["DEATHS_PANEL", "END_COLOURS", "KIND_COLOURS", "RESULTS_PANELS", "RESULTS_SIZE",
+           "REWARD_COLOURS", "REWARD_STYLES", "SWEEP_PANELS", "SWEEP_SIZE", "X_LABELS",
+           "CurvePanel", "curve_panel",
            "eval_figure", "perturbation_figure", "save", "smooth", "sweep_figure",
            "thermal_clamping_figure", "trace_figure", "training_figure",
            "trp_clamping_figure"]
