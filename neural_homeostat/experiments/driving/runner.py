@@ -76,12 +76,20 @@ class Stepper:
         return mask
 
     def refresh(self) -> None:
-        """Re-reads every observation after the world was edited between steps."""
+        """Re-reads every observation after the world was edited between steps.
+
+        The base env's fresh observations go through the env's transforms as data
+        (``transform(td)``, TorchRL's public ``forward``), which applies each
+        transform's ``_apply_transform`` to its keys: for the transforms the
+        experiments use (the clamp; the action and heat transforms touch no
+        observation) that is what a reset applies, so the policy sees the edited world
+        as it would after a reset. Keys the observation lacks are tolerated.
+        """
         fresh = self.base.observe()
         with torch.no_grad():
             self.env.transform.set_missing_tolerance(True)
             try:
-                fresh = self.env.transform._call(fresh)  # pylint: disable=protected-access
+                fresh = self.env.transform(fresh)
             finally:
                 self.env.transform.set_missing_tolerance(False)
         for key in fresh.keys():
