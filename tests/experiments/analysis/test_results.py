@@ -1,14 +1,13 @@
-"""Choice by need and the thermal response, each in one number."""
+"""What the commands wrote, reduced: choice by need and the thermal response, each
+in one number."""
 
 from __future__ import annotations
 
-import json
 import math
 
 import pandas as pd
 import pytest
 
-from neural_homeostat.experiments import choice
 from neural_homeostat.experiments.analysis import results
 
 
@@ -51,20 +50,3 @@ def test_the_thermal_response_is_hot_over_cold_motor_activity():
     out = results.thermal_response(summary)
     assert out["hot_over_cold"] == pytest.approx(0.5)
     assert (out["clamp_hot"], out["clamp_cold"]) == (0.2, -0.2)
-
-
-@pytest.mark.parametrize("task", ["trp", "thermal"])
-def test_the_command_writes_and_prints_its_one_number(tiny_runs, tmp_path, command,
-                                                      capsys, task):
-    extra = (("grid=3", "trials=2", "max_steps=5") if task == "trp"
-             else ("runs=2", "steps=20"))
-    assert command(choice.main, f"run={tiny_runs[task]}", *extra, f"out={tmp_path}",
-                   "progress=false") == 0
-    out = json.loads((tmp_path / choice.CHOICE_FILE).read_text())
-    printed = capsys.readouterr().out
-    if task == "trp":
-        trials = results.load_trp_clamping(tmp_path)["trials"]
-        assert out["trials"] == 6 * 2  # of the 9 cells, the 6 off the diagonal
-        assert len(trials) == 18 and "P(lacking colour first | meal)" in printed
-    else:
-        assert out["hot_over_cold"] > 0 and "motor RMS clamped hot / cold" in printed

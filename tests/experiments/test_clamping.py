@@ -1,4 +1,5 @@
-"""TRP clamping trials: the layout, the clamp, the end at the first meal and its colour."""
+"""The clamping command: the TRP trials (the layout, the clamp, the end at the first
+meal and its colour) and the thermal conditions."""
 
 from __future__ import annotations
 
@@ -6,13 +7,16 @@ import dataclasses
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 from tensordict.nn import TensorDictModuleBase
 
-from neural_homeostat.experiments.driving.agent import load_agent
+from neural_homeostat.experiments import clamping
+from neural_homeostat.experiments.analysis import results
 from neural_homeostat.experiments.clamping import (ClampingConfig, cell_probabilities,
                                                    circle_layout, grid_values, trp_trials)
+from neural_homeostat.experiments.driving.agent import load_agent
 
 # Balls 0.5 m from the walker are within the 1 m eating radius: eaten at the first step.
 WITHIN_REACH = dict(radius=0.5, max_steps=5, batch=6, progress=False)
@@ -113,8 +117,6 @@ def test_the_circle_layout_draws_uniform_angles_at_the_radius():
 
 def test_worker_processes_share_the_trials_and_the_results_stay_whole(tiny_runs,
                                                                       tmp_path, command):
-    from neural_homeostat.experiments import clamping
-    from neural_homeostat.experiments.analysis import results
     trp = tiny_runs["trp"]
     assert command(clamping.main, f"run={trp},{trp}", "grid=2", "trials=3", "workers=2",
                    "radius=0.5", "n_red=0", "max_steps=4", f"out={tmp_path}",
@@ -128,3 +130,26 @@ def test_worker_processes_share_the_trials_and_the_results_stay_whole(tiny_runs,
     assert (trials["end"] == "meal").all()
     np.testing.assert_array_equal(data["p_kind_mean"][1], 0.0)  # no red ball, no red
     np.testing.assert_array_equal(data["p_kind_mean"][0], 1.0)
+
+
+def test_trp_clamping_runs_every_trial_of_every_agent(results_dir):
+    data = results.load_trp_clamping(results_dir / "clamping")
+    trials = data["trials"]
+    assert len(trials) == 2 * 3 * 3 * 2  # agents x cells x trials
+    assert set(trials["end"]) <= {"meal", "timeout", "death"}
+    assert (trials["steps"] <= 6).all() and (trials["steps"] >= 1).all()
+    assert data["p_any"].shape == (2, 3, 3) and data["p_kind"].shape == (2, 2, 3, 3)
+    assert (data["count"] == 2).all()
+    np.testing.assert_allclose(data["grid"], [-1.0, 0.0, 1.0])
+
+
+def test_thermal_clamping_holds_the_observation_and_not_the_body(results_dir):
+    data = results.load_thermal_clamping(results_dir / "clamping")
+    assert data["labels"] == ["normal", "over-heat (+0.20)", "freezing (-0.20)"]
+    assert data["temperature"].shape == (3, 2, 60)
+    np.testing.assert_allclose(data["observed_temperature"][1], 0.2, atol=1e-6)
+    np.testing.assert_allclose(data["observed_temperature"][2], -0.2, atol=1e-6)
+    assert np.nanstd(data["temperature"][1]) > 0  # the real temperature evolves
+    assert np.all(data["motor_rms"][data["alive"]] <= 1.0)
+    summary = pd.read_csv(results_dir / "clamping" / "thermal_clamping.csv")
+    assert list(summary["condition"]) == data["labels"]

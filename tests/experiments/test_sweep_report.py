@@ -116,3 +116,9 @@ def test_a_folder_without_any_usable_run_is_refused(tmp_path, command, capsys):
     (tmp_path / "0_seed=0" / ".hydra" / "config.yaml").write_text("seed: 0\n")
     assert command(sweep_report.main, f"sweep={tmp_path}", f"out={tmp_path / 'r'}") == 2
     assert "no usable run" in capsys.readouterr().err
+
+
+def test_the_sweep_report_of_the_results_covers_both_tasks(results_dir):
+    data = results.load_sweep(results_dir / "sweep_report")
+    assert sorted(data["final"]["group"]) == ["thermal/shaped", "trp/shaped"]
+    assert data["skipped"].empty

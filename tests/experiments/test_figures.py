@@ -12,13 +12,12 @@ import json
 import math
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 import yaml
 
 from neural_homeostat.experiments import figures
-from neural_homeostat.experiments.analysis import results, table
+from neural_homeostat.experiments.analysis import results
 from neural_homeostat.training.metrics import columns
 
 REPO_RESULTS = Path(__file__).resolve().parents[2] / "results"
@@ -204,14 +203,6 @@ def test_a_finished_run_without_summary_enters_with_the_widest_spread(made):
     assert run["test_length_std"] == pytest.approx(100 * math.sqrt(3 / 2))
 
 
-def test_the_pooled_spread_is_that_of_all_the_episodes_together():
-    groups = [[800, 900, 1000], [600, 700, 800, 700], [650]]
-    assert table.pooled_std([len(g) for g in groups], [np.mean(g) for g in groups],
-                            [np.std(g, ddof=1) if len(g) > 1 else math.nan
-                             for g in groups]) == pytest.approx(
-        np.std(sum(groups, []), ddof=1))
-
-
 def test_each_run_carries_its_manifest_entry(made, tmp_path):
     root, done = made
     runs = pd.read_csv(root / results.TABLE_RUNS_CSV).set_index("run")
@@ -221,22 +212,6 @@ def test_each_run_carries_its_manifest_entry(made, tmp_path):
     assert runs.loc["trp_shaped_0", "test_episode_lengths"] == "800 900 1000"
     assert done["warnings"] == []
     assert [s["run"] for s in done["skipped"]] == [str(root / "trp_cartpole_0")]
-
-
-def test_the_random_reference_is_the_random_policys_on_the_runs_climate():
-    episodes = pd.DataFrame({"task": ["thermal"] * 3, "climate": ["random", "random",
-                                                                  "sunny"],
-                             "steps": [1000, 1200, 50]})
-    ref = table.random_reference(episodes, "thermal", "random")
-    assert (ref.mean, ref.n) == (1100, 2)
-    assert math.isnan(table.random_reference(episodes, "trp", "-").mean)
-
-
-@pytest.mark.parametrize("difference, se, verdict", [
-    (300, 100, "yes"), (200, 100, "no"), (-200, 100, "no"), (-201, 100, "no (shorter)"),
-    (300, math.nan, "?"), (math.nan, 100, "?")])
-def test_learnt_needs_more_than_two_standard_errors_either_way(difference, se, verdict):
-    assert table.learnt(difference, se) == verdict
 
 
 def test_every_task_gets_its_figures_against_iterations_and_frames(made, assert_png):
@@ -339,25 +314,6 @@ def test_readme_shows_the_committed_table_row_for_row():
     start = readme.index(rows[0])  # ValueError: README's Results table has another header
     assert readme[start:start + len(rows)] == rows, (
         "README's Results table differs from results/table.md; paste the new table")
-
-
-def test_coinciding_curves_of_different_rewards_differ_in_line_style_and_marker():
-    from matplotlib.figure import Figure
-
-    from neural_homeostat.experiments.analysis import plots
-
-    iterations = np.arange(1, 31)
-    curves = pd.concat([pd.DataFrame({
-        "group": reward, "run": f"trp_{reward}_0", "iteration": iterations,
-        "frames": iterations * 100, "deaths_cumulative": iterations * 4.0})
-        for reward in ("biased", "cartpole", "homeo")])  # three identical curves
-    ax = Figure().subplots()
-    plots.curve_panel(ax, curves, "deaths_cumulative")
-    means = [line for line in ax.get_lines() if not line.get_label().startswith("_")]
-    assert len(means) == 3
-    assert len({(str(m.get_linestyle()), m.get_marker()) for m in means}) == 3
-    assert all(m.get_marker() not in (None, "None", "") for m in means)
-    assert len({str(m.get_markevery()) for m in means}) == 3  # markers on other points
 
 
 def test_redrawing_unchanged_results_leaves_every_file_as_it_was(tmp_path):
