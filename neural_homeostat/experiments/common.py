@@ -64,10 +64,6 @@ def write_json(path: str | Path, payload: Any) -> Path:
     return path
 
 
-def read_json(path: str | Path) -> Any:
-    return json.loads(Path(path).read_text())
-
-
 class Stopwatch:
     """Wall time since construction, in seconds."""
 
@@ -100,7 +96,7 @@ def write_command(out: Path, name: str, cfg: Any, wall_s: float,
     path = out / COMMAND_FILE
     if keep_unchanged and path.is_file():
         try:
-            stored = read_json(path)
+            stored = json.loads(path.read_text())
         except (OSError, ValueError):
             stored = None
         if isinstance(stored, dict) and _without_wall_time(stored) == _without_wall_time(
@@ -133,4 +129,4 @@ def positive(name: str, value: int) -> None:
 
 
 __all__ = ["COMMAND_FILE", "Stopwatch", "positive", "prepare_out", "progress",
-           "read_json", "single_thread", "write_command", "write_json"]
+           "single_thread", "write_command", "write_json"]

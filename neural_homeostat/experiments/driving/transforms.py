@@ -60,10 +60,6 @@ class ClampInteroception(Transform):
         self.n_intero = int(n_intero)
         self.values = _as_values(values, self.n_intero)
 
-    def set_values(self, values: torch.Tensor | Sequence | float | None) -> None:
-        """Replaces every clamp (see the class docstring for the shape)."""
-        self.values = _as_values(values, self.n_intero)
-
     def set_row(self, i: int, values: torch.Tensor | Sequence) -> None:
         """Sets environment ``i``'s clamp (needs per-environment ``values``)."""
         if self.values is None or self.values.ndim != 2:
