@@ -35,7 +35,7 @@ The folder shows three kinds of module:
 - :mod:`.driving`: what steps a trained agent, for the commands that run one —
   :mod:`.driving.agent` reads a run (checkpoint and config), :mod:`.driving.transforms`
   clamps or perturbs the batched environment, :mod:`.driving.runner` steps and
-  records;
+  records, :mod:`.driving.thermal` records a thermal agent condition by condition;
 - :mod:`.analysis`: what reads the written files back and draws them —
   :mod:`.analysis.results` reads a command's CSV/NPZ/JSON, :mod:`.analysis.plots`
   draws every figure, :mod:`.analysis.table` builds the results table. The notebooks
