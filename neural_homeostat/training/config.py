@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import typing
 from typing import Any, List, Optional
 
 from hydra.core.config_store import ConfigStore
@@ -27,6 +28,7 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 
 from neural_homeostat.agents.loss import CRITIC_LOSSES
 from neural_homeostat.agents.models import ACTIVATIONS
+from neural_homeostat.envs.factory import BACKENDS
 from neural_homeostat.homeostasis.rewards import PAPER_REWARDS, REWARDS, RewardConfig
 from neural_homeostat.registry import TASKS, validate_config
 from neural_homeostat.seeds import check_seed
@@ -56,12 +58,8 @@ CriticLoss = _Choice("CriticLoss", {name: name for name in CRITIC_LOSSES})
 """The value errors (``neural_homeostat.agents.loss.CRITIC_LOSSES``)."""
 
 
-class EnvBackend(_Choice):
-    """How the environments are stepped (``neural_homeostat.envs.factory``)."""
-
-    batched = "batched"
-    composer = "composer"
-    warp = "warp"
+EnvBackend = _Choice("EnvBackend", {name: name for name in BACKENDS})
+"""How the environments are stepped (``neural_homeostat.envs.factory.BACKENDS``)."""
 
 
 class CollectorBackend(_Choice):
@@ -109,25 +107,30 @@ _TASK_CONFIGS: dict[type, type] = {ENV_SCHEMAS[name]: spec.config
                                    for name, spec in TASKS.items()}
 
 
-@dataclasses.dataclass
-class RewardSchema:
-    """The ``reward`` group's schema: the fields of the frozen
-    :class:`~neural_homeostat.homeostasis.rewards.RewardConfig` (SPEC 4), mutable for
-    Hydra; its options are the paper's presets, values from ``PAPER_REWARDS``."""
+def _reward_schema() -> type:
+    """The ``reward`` group's schema, made from the fields of the frozen
+    :class:`~neural_homeostat.homeostasis.rewards.RewardConfig` (SPEC 4), which alone
+    declares them: same names and types, ``name`` as :data:`RewardName` (so Hydra
+    names the choices of a wrong one), mutable for Hydra and without defaults, since
+    every option (a preset of ``PAPER_REWARDS``) sets every value.
 
-    name: RewardName = MISSING
-    """Which homeostatic term: shaped, homeo, biased, cartpole or food."""
-    beta1: float = MISSING
-    """Scale of the homeostatic term."""
-    bias: float = MISSING
-    """The baseline shift b of ``biased`` (ignored by the other terms)."""
-    beta2: float = MISSING
-    """Weight of the posture cost roll^2 + pitch^2 (radians^2)."""
-    beta3: float = MISSING
-    """Weight of the control cost ||u||^2 over the motor actions."""
-    death_is_terminal: bool = MISSING
-    """True: death is a terminal state (no bootstrap). False: death resets the
-    environment and the value target bootstraps through it (TorchRL's truncation)."""
+    A global of this module under its own name, for pickle (see :func:`env_schema`).
+    """
+    types = typing.get_type_hints(RewardConfig)
+    fields = [(f.name, RewardName if f.name == "name" else types[f.name],
+               dataclasses.field(default=MISSING))
+              for f in dataclasses.fields(RewardConfig)]
+    schema = dataclasses.make_dataclass(
+        "RewardSchema", fields,
+        namespace={"__doc__": "The ``reward`` group's schema: the fields of "
+                              ":class:`~neural_homeostat.homeostasis.rewards."
+                              "RewardConfig`, mutable for Hydra; its options are the "
+                              "paper's presets, values from ``PAPER_REWARDS``."})
+    schema.__module__ = __name__
+    return schema
+
+
+RewardSchema = _reward_schema()
 
 
 @dataclasses.dataclass
@@ -325,12 +328,12 @@ def reward_schema(reward: RewardConfig) -> RewardSchema:
 
 
 def reward_config(cfg: DictConfig | RewardSchema) -> RewardConfig:
-    """The frozen :class:`RewardConfig` of a ``reward`` node."""
+    """The frozen :class:`RewardConfig` of a ``reward`` node: each field converted to
+    its declared type (``name``, a :data:`RewardName`, to its string)."""
     node = OmegaConf.to_object(cfg) if isinstance(cfg, DictConfig) else cfg
-    name = node.name.value if isinstance(node.name, enum.Enum) else str(node.name)
-    return RewardConfig(name=name, beta1=float(node.beta1), bias=float(node.bias),
-                        beta2=float(node.beta2), beta3=float(node.beta3),
-                        death_is_terminal=bool(node.death_is_terminal))
+    types = typing.get_type_hints(RewardConfig)
+    return RewardConfig(**{f.name: types[f.name](getattr(node, f.name))
+                           for f in dataclasses.fields(RewardConfig)})
 
 
 def task_config(cfg: DictConfig) -> Any:
@@ -355,11 +358,20 @@ def unknown_keys(cfg: DictConfig, prefix: str = "") -> list[str]:
         if declared is not None and key not in declared:
             found.append(f"{prefix}{key}")
             continue
-        node = cfg._get_node(key)
-        if isinstance(node, DictConfig) and not node._is_missing() \
-                and not node._is_none():
+        node = _section(cfg, key)
+        if node is not None:
             found.extend(unknown_keys(node, f"{prefix}{key}."))
     return found
+
+
+def _section(cfg: DictConfig, key: str) -> DictConfig | None:
+    """The config under ``cfg[key]`` if it is one to walk into: not for a value, a
+    missing (``???``) or null section, or an interpolation (its target is walked where
+    it is declared). Public OmegaConf only, and nothing is resolved but a section."""
+    if OmegaConf.is_missing(cfg, key) or OmegaConf.is_interpolation(cfg, key):
+        return None
+    value = cfg[key]
+    return value if isinstance(value, DictConfig) else None
 
 
 def validate(cfg: DictConfig) -> None:
@@ -457,15 +469,12 @@ def _check_finite(cfg: DictConfig, prefix: str = "") -> None:
     """Every float of ``cfg`` outside :data:`_OWN_CHECKS` is finite (``agent.lr=nan``
     or ``inf`` is refused); a :class:`ConfigError` names the key."""
     for key in cfg.keys():
-        if not prefix and key in _OWN_CHECKS:
+        if (not prefix and key in _OWN_CHECKS) or OmegaConf.is_missing(cfg, key):
             continue
-        node = cfg._get_node(key)
-        if isinstance(node, DictConfig):
-            if not node._is_missing() and not node._is_none():
-                _check_finite(node, f"{prefix}{key}.")
-            continue
-        value = cfg[key] if not node._is_missing() else None
-        if isinstance(value, float) and not math.isfinite(value):
+        value = cfg[key]
+        if isinstance(value, DictConfig):
+            _check_finite(value, f"{prefix}{key}.")
+        elif isinstance(value, float) and not math.isfinite(value):
             raise ConfigError(f"{prefix}{key} must be finite, got {value}")
 
 

@@ -9,7 +9,7 @@ import torch
 import yaml
 from hydra.core.config_store import ConfigStore
 from hydra.errors import HydraException
-from omegaconf import OmegaConf
+from omegaconf import OmegaConf, open_dict
 
 from neural_homeostat.composer.tasks.config import (ForagingConfig, ThermalConfig,
                                                     TRP3Config, TRPConfig)
@@ -17,7 +17,8 @@ from neural_homeostat.homeostasis.nutrients import NutrientModel
 from neural_homeostat import task_names
 from neural_homeostat.homeostasis.rewards import PAPER_REWARDS, RewardConfig
 from neural_homeostat.training.config import (ConfigError, register_configs,
-                                              reward_config, task_config, validate)
+                                              reward_config, reward_schema, task_config,
+                                              validate)
 from neural_homeostat.training.factories import env_maker
 
 
@@ -46,6 +47,34 @@ def test_every_registered_task_is_an_env_option_and_no_yaml_restates_one(conf_di
 def test_the_reward_option_is_the_paper_reward(compose_config, name):
     cfg = compose_config(f"reward={name}")
     assert reward_config(cfg.reward) == PAPER_REWARDS[name]
+
+
+def test_the_reward_schema_declares_exactly_the_reward_configs_fields():
+    from neural_homeostat.training.config import RewardName, RewardSchema
+    schema = {f.name: f.type for f in dataclasses.fields(RewardSchema)}
+    assert list(schema) == [f.name for f in dataclasses.fields(RewardConfig)]
+    assert schema["name"] is RewardName and schema["beta1"] is float
+    assert {str(n) for n in RewardName} == set(PAPER_REWARDS)
+    for preset in PAPER_REWARDS.values():  # a schema node and back, every field
+        node = OmegaConf.structured(reward_schema(preset))
+        assert reward_config(node) == preset
+
+
+def test_the_env_backend_choices_are_the_factorys_backends():
+    from neural_homeostat.envs.factory import BACKENDS
+    from neural_homeostat.training.config import EnvBackend
+    assert tuple(str(b) for b in EnvBackend) == BACKENDS
+
+
+def test_unknown_keys_walks_sections_but_not_missing_null_or_interpolated_ones():
+    from neural_homeostat.training.config import CheckpointConfig, unknown_keys
+    section = OmegaConf.structured(CheckpointConfig)
+    with open_dict(section):
+        section.extra = 1
+    # An untyped root declares nothing; its typed section is walked once: not again
+    # through the interpolation, and the missing and null sections are not read.
+    cfg = OmegaConf.create({"s": section, "m": "???", "n": None, "i": "${s}"})
+    assert unknown_keys(cfg) == ["s.extra"]
 
 
 def test_every_paper_reward_is_a_reward_option_and_no_other(conf_dir):
