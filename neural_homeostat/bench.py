@@ -26,6 +26,7 @@ sampling, writes), in CPU time that a loaded machine inflates little:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import platform
 import sys
@@ -33,6 +34,7 @@ import time
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from neural_homeostat.cli import parse_args, run_main
 
@@ -45,8 +47,8 @@ class BenchConfig:
     """Task to measure: trp or thermal."""
     seconds: float = 4.0
     """Measuring time per single-process stage, in seconds."""
-    num_envs: int = 10
-    """Environments in the batched env and the collector (the paper: 10)."""
+    num_envs: Optional[int] = None
+    """Environments in the batched env and the collector; null: the paper's."""
     workers: int = 0
     """Collector worker processes, as ``collector.workers`` in training (0: in-process,
     with one physics thread per core)."""
@@ -56,16 +58,16 @@ class BenchConfig:
     """Frames of the timed PPO iteration (the paper uses 300,000)."""
     minibatch_size: int = 10000
     """PPO minibatch size of the timed iteration (the paper: 50,000 of 300,000)."""
-    epochs: int = 30
-    """PPO epochs of the timed iteration."""
+    epochs: Optional[int] = None
+    """PPO epochs of the timed iteration; null: the paper's."""
     torchrl_frames: int = 20000
     """Frames to collect when timing torchrl's Collector (stage 4b; 0 skips it)."""
     skip_iteration: bool = False
     """Skip stages 5 and 5b."""
-    paper_frames: int = 300000
-    """The batch of stage 5b (the paper's)."""
-    paper_minibatch_size: int = 50000
-    """The minibatch of stage 5b (the paper's)."""
+    paper_frames: Optional[int] = None
+    """The batch of stage 5b; null: the paper's."""
+    paper_minibatch_size: Optional[int] = None
+    """The minibatch of stage 5b; null: the paper's."""
     out: Optional[str] = "bench.json"
     """Where the JSON is written (null to skip)."""
     seed: int = 0
@@ -77,6 +79,31 @@ class BenchConfig:
     """Numbers of environments the warp stages are measured at."""
     gpu_steps: int = 100
     """Control steps timed per warp stage and number of environments."""
+
+
+PAPER_VALUES = {"num_envs": "collector.num_envs", "epochs": "agent.epochs",
+                "paper_frames": "collector.frames_per_batch",
+                "paper_minibatch_size": "agent.minibatch_size"}
+"""The fields of :class:`BenchConfig` whose null means the paper's value, and the key
+of each in the training config: ``conf/experiment/paper.yaml`` owns the protocol, so
+the bench measures what a paper run would run without restating its numbers."""
+
+
+@functools.lru_cache(maxsize=1)
+def _paper_protocol():
+    from neural_homeostat.training import compose_config
+    return compose_config("experiment=paper")
+
+
+def with_paper_values(cfg: BenchConfig) -> BenchConfig:
+    """``cfg`` with every null field of :data:`PAPER_VALUES` set to the paper's value
+    (composed from ``conf/``); ``cfg`` itself when none is null."""
+    unset = [name for name in PAPER_VALUES if getattr(cfg, name) is None]
+    if not unset:
+        return cfg
+    paper = _paper_protocol()
+    return dataclasses.replace(cfg, **{
+        name: int(OmegaConf.select(paper, PAPER_VALUES[name])) for name in unset})
 
 
 def bench_raw(task_name: str, seconds: float, seed: int = 0) -> float:
@@ -158,6 +185,7 @@ def bench_torchrl_env(task_name: str, num_envs: int, seconds: float,
 def _training_config(cfg: "BenchConfig", *extra: str):
     """The config ``train.py experiment=paper env=...`` would run, with bench overrides."""
     from neural_homeostat.training import compose_config
+    cfg = with_paper_values(cfg)
     overrides = [f"env={cfg.env}", "experiment=paper", f"seed={cfg.seed}",
                  f"collector.num_envs={cfg.num_envs}", f"collector.workers={cfg.workers}"]
     if cfg.workers > 1:
@@ -195,6 +223,7 @@ def bench_collector(cfg: "BenchConfig", *extra: str, frames: int | None = None) 
 def bench_iteration(cfg: BenchConfig, workers: int) -> dict[str, float]:
     """One PPO iteration as training runs it: collection seconds and update seconds."""
     from neural_homeostat.training import time_one_iteration
+    cfg = with_paper_values(cfg)
     return time_one_iteration(task=cfg.env, frames=cfg.iteration_frames,
                               minibatch_size=cfg.minibatch_size, epochs=cfg.epochs,
                               num_envs=cfg.num_envs, workers=workers, seed=cfg.seed)
@@ -212,6 +241,7 @@ def bench_paper_update(cfg: BenchConfig) -> dict[str, float]:
     from tensordict import TensorDict
     from neural_homeostat import training
 
+    cfg = with_paper_values(cfg)
     tcfg = _training_config(cfg)
     env_fn = training.env_maker(tcfg)
     obs_dim, act_dim = training.env_sizes(env_fn)
@@ -245,6 +275,7 @@ def bench_paper_update(cfg: BenchConfig) -> dict[str, float]:
 
 def run(cfg: BenchConfig) -> dict:
     from neural_homeostat.envs.batched import available_cores
+    cfg = with_paper_values(cfg)
     cores = available_cores()
     workers = cfg.workers
     from tqdm import tqdm
@@ -306,6 +337,7 @@ def bench_warp(cfg: BenchConfig, num_envs: int) -> dict[str, float]:
     from neural_homeostat.envs.warp_physics import WarpPhysics
     from neural_homeostat.homeostasis.rewards import PAPER_REWARDS
 
+    cfg = with_paper_values(cfg)
     dev, steps = cfg.device, cfg.gpu_steps
     composer_env = nh.load(cfg.env, seed=cfg.seed)
     composer_env.reset()

@@ -42,6 +42,17 @@ def test_the_paper_update_counts_gae_once_and_the_epoch_thirty_times():
     assert "update 25% of the iteration" in bench.format_table(res)
 
 
+def test_the_paper_numbers_come_from_the_paper_overlay_unless_given():
+    from neural_homeostat.training import compose_config
+    paper = compose_config("experiment=paper")
+    cfg = bench.with_paper_values(bench.BenchConfig(num_envs=3))
+    assert cfg.num_envs == 3  # given: kept
+    assert cfg.epochs == paper.agent.epochs
+    assert cfg.paper_frames == paper.collector.frames_per_batch
+    assert cfg.paper_minibatch_size == paper.agent.minibatch_size
+    assert bench.with_paper_values(bench.BenchConfig()).num_envs == paper.collector.num_envs
+
+
 def test_one_iteration_is_split_into_collection_and_update():
     from neural_homeostat.training.timing import time_one_iteration
     res = time_one_iteration("trp", frames=64, minibatch_size=32, epochs=1,
