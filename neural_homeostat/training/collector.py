@@ -102,7 +102,8 @@ class BatchCollector:
         adds (the policy then acts in [0, 1]).
       policy: the actor from :func:`~neural_homeostat.agents.make_actor`.
       frames_per_batch: steps per batch, all environments together; a multiple of the
-        number of environments.
+        number of environments (asserted; ``training.config.validate`` gives the
+        command line's error).
       policy_device: where the policy runs (default: where its parameters are).
       storing_device: where the batch is stored (default: ``policy_device``).
       exploration_type: ``RANDOM`` samples actions, ``DETERMINISTIC`` takes the mean
@@ -125,9 +126,11 @@ class BatchCollector:
             policy)
         self.policy = policy
         n = self._base.num_envs
-        if frames_per_batch < n or frames_per_batch % n:
-            raise ValueError(f"frames_per_batch ({frames_per_batch}) must be a positive "
-                             f"multiple of the number of environments ({n})")
+        # The rule and its error line are training.config.validate's; this guards
+        # other callers' arithmetic only.
+        assert frames_per_batch >= n and frames_per_batch % n == 0, (
+            f"frames_per_batch ({frames_per_batch}) is not a positive multiple of "
+            f"num_envs ({n}); see training.config.validate")
         if exploration_type not in (ExplorationType.RANDOM,
                                     ExplorationType.DETERMINISTIC, ExplorationType.MODE):
             raise ValueError(f"unsupported exploration type {exploration_type}")

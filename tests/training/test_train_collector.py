@@ -106,8 +106,8 @@ def test_the_fast_collector_refuses_what_it_cannot_step():
         BatchCollector(env, actor, 10)
     env.close(raise_if_closed=False)
     env = make_env("trp", RewardConfig.named("shaped"), num_envs=2)
-    with pytest.raises(ValueError, match="multiple of the number of environments"):
-        BatchCollector(env, actor, 11)
+    with pytest.raises(AssertionError, match="multiple of num_envs"):
+        BatchCollector(env, actor, 11)  # the config's rule (validate), asserted here
     env.close()
 
 
