@@ -1,6 +1,9 @@
 """Small factories the training loop is written over: env, models, loss, collector.
 
-Each reads its own part of the config; none hides a number of its own.
+Each reads its own part of the config; none hides a number of its own. The networks
+(:func:`~neural_homeostat.training.policy.make_models`) are built in
+:mod:`~neural_homeostat.training.policy`, below this module, which rebuilds a stored
+policy with them.
 """
 
 from __future__ import annotations
@@ -18,12 +21,12 @@ from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType
 from torchrl.objectives.value import GAE
 
-from neural_homeostat.agents import ClipKLPPOLoss, make_actor, make_critic
+from neural_homeostat.agents import ClipKLPPOLoss
 from neural_homeostat.agents.normalization import ReturnScaler, RunningObservationNorm
 from neural_homeostat.envs.batched import available_cores
 from neural_homeostat.envs.factory import make_env
 from neural_homeostat.training.collector import BatchCollector
-from neural_homeostat.training.policy import load_policy, policy_state
+from neural_homeostat.training.policy import load_policy, make_models, policy_state
 from neural_homeostat.training.config import ConfigError, reward_config, task_config
 
 EnvFn = Callable[[int, int, "int | None"], EnvBase]
@@ -70,23 +73,6 @@ def env_maker(cfg: DictConfig, evaluation: bool = False) -> EnvFn:
                              config=task, backend=backend, device=device,
                              physics_threads=physics_threads(cfg.collector),
                              nonfinite_actions="physics_error")
-
-
-def make_models(agent: DictConfig, obs_dim: int, action_dim: int,
-                device: torch.device) -> tuple[ProbabilisticTensorDictSequential,
-                                               TensorDictModule]:
-    """The Beta actor and the separate critic (SPEC 5) on ``device``; with
-    ``agent.obs_norm`` both read the observation through one
-    :class:`~neural_homeostat.agents.normalization.RunningObservationNorm`."""
-    hidden, activation = tuple(int(w) for w in agent.hidden), str(agent.activation)
-    norm = (RunningObservationNorm(obs_dim, clip=float(agent.obs_norm_clip))
-            if agent.obs_norm else None)
-    layer_norm = bool(agent.layer_norm)
-    actor = make_actor(obs_dim, action_dim, hidden=hidden, activation=activation,
-                       head_gain=agent.head_gain, norm=norm, layer_norm=layer_norm)
-    critic = make_critic(obs_dim, hidden=hidden, activation=activation, norm=norm,
-                         layer_norm=layer_norm)
-    return actor.to(device), critic.to(device)
 
 
 def make_loss(agent: DictConfig, actor, critic) -> ClipKLPPOLoss:

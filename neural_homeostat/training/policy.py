@@ -2,7 +2,8 @@
 
 A checkpoint (:mod:`~neural_homeostat.training.checkpoint`) holds the actor's
 ``state_dict`` under :data:`ACTOR`, beside the run's config, whose ``agent`` node
-sets the networks. :func:`policy_state` is what training stores of its actor,
+sets the networks (:func:`make_models` builds them, for training and for reading a
+policy back). :func:`policy_state` is what training stores of its actor,
 :func:`load_policy` puts it back into a learner's actor, and :func:`read_policy`
 rebuilds the actor from a loaded checkpoint alone.
 
@@ -20,11 +21,32 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 import torch
-from omegaconf import OmegaConf
-from tensordict.nn import ProbabilisticTensorDictSequential
+from omegaconf import DictConfig, OmegaConf
+from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule
+
+from neural_homeostat.agents import make_actor, make_critic
+from neural_homeostat.agents.normalization import RunningObservationNorm
+from neural_homeostat.training.config import PPOConfig
 
 ACTOR = "actor"
 """The checkpoint key of the actor's state dict."""
+
+
+def make_models(agent: DictConfig, obs_dim: int, action_dim: int,
+                device: torch.device) -> tuple[ProbabilisticTensorDictSequential,
+                                               TensorDictModule]:
+    """The Beta actor and the separate critic (SPEC 5) on ``device``; with
+    ``agent.obs_norm`` both read the observation through one
+    :class:`~neural_homeostat.agents.normalization.RunningObservationNorm`."""
+    hidden, activation = tuple(int(w) for w in agent.hidden), str(agent.activation)
+    norm = (RunningObservationNorm(obs_dim, clip=float(agent.obs_norm_clip))
+            if agent.obs_norm else None)
+    layer_norm = bool(agent.layer_norm)
+    actor = make_actor(obs_dim, action_dim, hidden=hidden, activation=activation,
+                       head_gain=agent.head_gain, norm=norm, layer_norm=layer_norm)
+    critic = make_critic(obs_dim, hidden=hidden, activation=activation, norm=norm,
+                         layer_norm=layer_norm)
+    return actor.to(device), critic.to(device)
 
 
 def policy_state(actor: torch.nn.Module) -> dict[str, Any]:
@@ -55,7 +77,6 @@ def policy_sizes(actor_state: Mapping[str, torch.Tensor]) -> tuple[int, int]:
 def stored_agent(agent: Mapping[str, Any]) -> Any:
     """A stored ``agent`` node over the schema's defaults: a checkpoint written before
     an option existed reads as that option's default (the paper's networks)."""
-    from neural_homeostat.training.config import PPOConfig
     return OmegaConf.merge(OmegaConf.structured(PPOConfig), OmegaConf.create(dict(agent)))
 
 
@@ -66,7 +87,6 @@ def read_policy(state: Mapping[str, Any]) -> ProbabilisticTensorDictSequential:
     Raises:
       ValueError: the stored policy does not fit the networks of its config.
     """
-    from neural_homeostat.training.factories import make_models
     obs_dim, action_dim = policy_sizes(state[ACTOR])
     actor, _ = make_models(stored_agent(state["config"]["agent"]), obs_dim,
                            action_dim, torch.device("cpu"))
@@ -115,5 +135,5 @@ def read_policy_file(path: str | os.PathLike) -> Optional[dict[str, Any]]:
     return raw
 
 
-__all__ = ["ACTOR", "POLICY_FORMAT", "load_policy", "policy_sizes", "policy_state",
-           "read_policy", "read_policy_file", "write_policy_file"]
+__all__ = ["ACTOR", "POLICY_FORMAT", "load_policy", "make_models", "policy_sizes",
+           "policy_state", "read_policy", "read_policy_file", "write_policy_file"]
