@@ -88,11 +88,6 @@ class Body(abc.ABC):
         return is_viable(x, self.viability_bound)
 
 
-def copy_state(state: Mapping[str, Any]) -> State:
-    """A copy of a numpy state (arrays owned by the caller)."""
-    return {name: np.array(value, dtype=np.float64) for name, value in state.items()}
-
-
 class NutrientBody(Body):
     """One nutrient per food kind, eq. 5: each decays every control step and gains
     ``food_gain`` per ball of its own kind eaten (TRP: ``kinds = ("blue", "red")``).
@@ -236,4 +231,4 @@ class ThermalBody(Body):
         state["tau_k"][index] += joules / self.heat.heat_capacity
 
 
-__all__ = ["Body", "CLIMATES", "NutrientBody", "State", "ThermalBody", "copy_state"]
+__all__ = ["Body", "CLIMATES", "NutrientBody", "State", "ThermalBody"]

@@ -217,9 +217,6 @@ class HomeostaticForagingTask(composer.Task):
     def torso_xy(self, physics) -> np.ndarray:
         return np.array(physics.bind(self._walker.root_body).xpos[:2])
 
-    def torso_yaw(self, physics) -> float:
-        return float(foraging.heading(physics.bind(self._walker.root_body).xmat))
-
     def _exteroception(self, physics) -> np.ndarray:
         body = physics.bind(self._walker.root_body)
         return exteroception(self._world, body.xpos[None, :2],

@@ -162,10 +162,6 @@ class ThermalTask(HomeostaticForagingTask):
         """Overwrites the core temperature, given in Celsius."""
         self._state["tau_k"][0] = float(celsius) + CELSIUS_TO_KELVIN
 
-    def set_climate(self, climate: str) -> None:
-        """Overwrites this episode's weather, "sunny" or "cloudy"."""
-        self._state["q_sun"][0] = self._body.q_sun(climate)
-
     def add_heat(self, joules: float) -> None:
         """Adds ``joules`` of heat to the body now (negative removes it): the core
         temperature jumps by ``joules / C``. The walker observes it from the next step."""
