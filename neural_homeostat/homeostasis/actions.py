@@ -13,10 +13,14 @@ envs alike, on numpy arrays or torch tensors:
   caller marks the step diverged (reward 0, the episode ends, ``physics_error`` set);
 - finite values outside ``[-1, 1]`` are clipped to it; values inside pass unchanged,
   bit for bit.
+
+Each environment holds one :class:`ActionGate`: the gate with its shape and its mode,
+which also logs, once, that non-finite actions are being turned into physics errors.
 """
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import numpy as np
@@ -35,6 +39,8 @@ so that a policy that diverged shows in the metrics instead of crashing the run)
 
 _LISTED = 8
 """Environments a non-finite action error lists by name."""
+
+log = logging.getLogger(__name__)
 
 
 def check_nonfinite_mode(mode: str) -> str:
@@ -94,5 +100,41 @@ def prepare_action(action: Any, shape: tuple[int, ...], nonfinite: str = "raise"
     return xp.clip(action, ACTION_LOW, ACTION_HIGH), bad
 
 
-__all__ = ["ACTION_HIGH", "ACTION_LOW", "NONFINITE_ACTIONS", "check_nonfinite_mode",
-           "describe_nonfinite", "prepare_action"]
+class ActionGate:
+    """:func:`prepare_action` for an environment's actions of one ``shape``, in its
+    ``nonfinite`` mode (settable), logging a warning the first time a non-finite
+    action becomes a physics error: one line per environment, not one per step of a
+    policy that diverged.
+
+    The composer task, the batched env and the GPU env each hold one, so what an
+    action may be and what a non-finite one does are said here alone.
+    """
+
+    def __init__(self, shape: tuple[int, ...], nonfinite: str = "raise") -> None:
+        self.shape = tuple(int(n) for n in shape)
+        self.nonfinite = nonfinite
+        self._warned = False
+
+    @property
+    def nonfinite(self) -> str:
+        """One of :data:`NONFINITE_ACTIONS`."""
+        return self._nonfinite
+
+    @nonfinite.setter
+    def nonfinite(self, mode: str) -> None:
+        self._nonfinite = check_nonfinite_mode(mode)
+
+    def __call__(self, action: Any) -> tuple[Any, Any]:
+        """``(action, bad)`` of :func:`prepare_action` (``action`` as the env has it:
+        float64, numpy or torch); raises as it does."""
+        prepared, bad = prepare_action(action, self.shape, self._nonfinite)
+        if not self._warned and bool(bad.any()):
+            self._warned = True
+            log.warning("actions held NaN or infinite values (%s): those steps end "
+                        "their episodes as physics errors (logged once per "
+                        "environment)", describe_nonfinite(action))
+        return prepared, bad
+
+
+__all__ = ["ACTION_HIGH", "ACTION_LOW", "ActionGate", "NONFINITE_ACTIONS",
+           "check_nonfinite_mode", "describe_nonfinite", "prepare_action"]

@@ -67,3 +67,24 @@ def test_one_environments_action_is_checked_alike():
     assert not bad
     with pytest.raises(ValueError, match=r"elements \[0\]"):
         prepare_action(np.array([np.nan, 0.0]), (2,))
+
+
+def test_the_gate_warns_once_per_environment_and_checks_its_mode(caplog):
+    import logging
+
+    from neural_homeostat.homeostasis.actions import ActionGate
+    with pytest.raises(ValueError, match="nonfinite_actions must be one of"):
+        ActionGate((2, 3), "ignore")
+    gate = ActionGate((2, 3))
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        gate(np.array([[0.0, np.nan, 0.0], [0.0, 0.0, 0.0]]))
+    gate.nonfinite = "physics_error"
+    other = ActionGate((2, 3), "physics_error")
+    with caplog.at_level(logging.WARNING, logger="neural_homeostat"):
+        for _ in range(3):
+            out, bad = gate(np.array([[0.0, np.nan, 0.0], [2.0, 0.0, 0.0]]))
+        other(np.array([[np.inf, 0.0, 0.0], [0.0, 0.0, 0.0]]))
+    assert bad.tolist() == [True, False] and out.tolist() == [[0, 0, 0], [1, 0, 0]]
+    messages = [r.getMessage() for r in caplog.records]
+    assert len(messages) == 2  # one per gate, not one per step
+    assert "environment 0: elements [1]" in messages[0]

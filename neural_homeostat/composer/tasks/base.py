@@ -11,7 +11,6 @@ meals, the body, respawn, viability, reward and termination are written once.
 from __future__ import annotations
 
 import collections
-import logging
 
 import mujoco
 import numpy as np
@@ -21,8 +20,7 @@ from dm_control.composer.observation import observable
 from neural_homeostat.composer.props.food import FoodBall
 from neural_homeostat.composer.walkers.low_gear_ant import LowGearAnt
 from neural_homeostat.homeostasis import foraging
-from neural_homeostat.homeostasis.actions import (check_nonfinite_mode,
-                                                 describe_nonfinite, prepare_action)
+from neural_homeostat.homeostasis.actions import ActionGate
 from neural_homeostat.homeostasis.bodies import Body
 from neural_homeostat.homeostasis.observation import ObservationLayout
 from neural_homeostat.homeostasis.rewards import RewardConfig
@@ -39,8 +37,6 @@ TERMINATION_VIABILITY = "viability"
 TERMINATION_PHYSICS = "physics"
 """Termination cause: the physics diverged (non-finite state or a MuJoCo warning), or
 the action was not finite (in the ``"physics_error"`` mode of ``nonfinite_actions``)."""
-
-log = logging.getLogger(__name__)
 
 
 class HomeostaticForagingTask(composer.Task):
@@ -115,8 +111,7 @@ class HomeostaticForagingTask(composer.Task):
         self.eaten_total = np.zeros(self._n_kinds, dtype=np.int64)
         self._last_action = np.zeros(self.action_size)
         self._action_error = False
-        self._nonfinite_actions = "raise"
-        self._warned_nonfinite = False
+        self._gate = ActionGate((self.action_size,))
 
     # ------------------------------------------------------------------ structure
     @property
@@ -176,11 +171,11 @@ class HomeostaticForagingTask(composer.Task):
         """What a step does with an action holding NaN or an infinity: ``"raise"``
         (ValueError, the default) or ``"physics_error"`` (the step ends the episode as a
         diverged physics step does; see :mod:`neural_homeostat.homeostasis.actions`)."""
-        return self._nonfinite_actions
+        return self._gate.nonfinite
 
     @nonfinite_actions.setter
     def nonfinite_actions(self, mode: str) -> None:
-        self._nonfinite_actions = check_nonfinite_mode(mode)
+        self._gate.nonfinite = mode
 
     # --------------------------------------------------------------- body state
     @property
@@ -270,15 +265,8 @@ class HomeostaticForagingTask(composer.Task):
 
     def before_step(self, physics, action, random_state) -> None:
         del random_state
-        action_in = np.asarray(action, dtype=np.float64)
-        action, bad = prepare_action(action_in, (self.action_size,),
-                                     self._nonfinite_actions)
+        action, bad = self._gate(np.asarray(action, dtype=np.float64))
         self._action_error = bool(bad)
-        if self._action_error and not self._warned_nonfinite:
-            self._warned_nonfinite = True
-            log.warning("an action held NaN or infinite values (%s): the step ends "
-                        "the episode as a physics error (logged once per task)",
-                        describe_nonfinite(action_in))
         self._last_action = action
         self._walker.apply_action(physics, action[:self.n_motors], None)
 
