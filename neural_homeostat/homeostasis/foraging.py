@@ -124,6 +124,18 @@ def heading(xmat: np.ndarray) -> np.ndarray:
     return np.arctan2(xmat[..., 3], xmat[..., 0])
 
 
+def quat_yaw(quat: np.ndarray) -> np.ndarray:
+    """Yaw of the torso's x axis projected on the floor, from ``(..., 4)`` quaternions
+    ``(w, x, y, z)`` (``qpos[3:7]``), normalised first (numpy or torch, float64): the
+    batched and GPU envs' :func:`heading`, which needs the rotation matrix."""
+    xp = array_namespace(quat)
+    # np.linalg.norm's own arithmetic (numpy's sum is its add.reduce), without its
+    # dispatch: this runs every step.
+    q = quat / xp.sqrt(xp.sum(quat * quat, axis=-1, keepdims=True))
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return xp.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
+
+
 def range_sensor(walker_xy: np.ndarray, yaw: np.ndarray, food_xy: np.ndarray,
                  food_kind: np.ndarray, n_kinds: int, n_bins: int,
                  max_range: float) -> np.ndarray:

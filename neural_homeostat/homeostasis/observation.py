@@ -9,7 +9,7 @@ One flat float32 vector per environment, in this order:
 - interoception: the body's ``k`` variables, last (experiments clamp them there).
 
 :class:`ObservationLayout` is the one place that knows the sizes and the order; the
-composer task, the batched env and the experiments read it.
+composer task, the batched and GPU envs and the experiments read it.
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ import dataclasses
 from typing import Any, Sequence
 
 import numpy as np
+
+from neural_homeostat.homeostasis.xp import array_namespace
 
 PROPRIOCEPTION_SIZE = 27
 """The low-gear Ant's ``qpos[2:]`` (13) and ``qvel`` (14)."""
@@ -62,7 +64,8 @@ class ObservationLayout:
 
     def flatten(self, proprio: np.ndarray | Sequence[np.ndarray], extero: np.ndarray,
                 intero: np.ndarray) -> np.ndarray:
-        """The flat float32 observation of ``(..., n)`` parts, in the layout's order.
+        """The flat float32 observation of ``(..., n)`` parts, in the layout's order
+        (numpy arrays, or torch tensors on their device for the GPU env).
 
         ``proprio`` may come in pieces (e.g. ``(qpos[:, 2:], qvel)``), joined in order.
         """
@@ -72,6 +75,11 @@ class ObservationLayout:
         if sizes != (self.n_proprio, self.n_extero, self.n_intero):
             raise ValueError(f"observation parts of sizes {sizes} do not fit the layout "
                              f"{(self.n_proprio, self.n_extero, self.n_intero)}")
-        return np.concatenate((*pieces, extero, intero), axis=-1, dtype=np.float32)
+        xp = array_namespace(extero, intero, *pieces)
+        if xp is np:
+            return np.concatenate((*pieces, extero, intero), axis=-1, dtype=np.float32)
+        return xp.cat([xp.astype(p, xp.float32) for p in (*pieces, extero, intero)],
+                      dim=-1)
+
 
 __all__ = ["ObservationLayout", "PROPRIOCEPTION_SIZE"]

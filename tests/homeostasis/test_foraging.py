@@ -258,3 +258,18 @@ def test_the_sensor_is_batched_over_walkers():
     assert reading.dtype == np.float32
     assert np.flatnonzero(reading[0]).tolist() == [10]
     assert np.flatnonzero(reading[1]).tolist() == [0]
+
+
+def test_the_yaw_of_a_quaternion_is_the_heading_of_its_matrix_in_numpy_and_torch():
+    import mujoco
+    import torch
+    unit = np.random.RandomState(0).randn(16, 4)
+    unit /= np.linalg.norm(unit, axis=1, keepdims=True)
+    matrices = np.empty((16, 9))
+    for q, mat in zip(unit, matrices):
+        mujoco.mju_quat2Mat(mat, q)
+    quats = 1.7 * unit  # not unit: quat_yaw normalises
+    np.testing.assert_allclose(foraging.quat_yaw(quats), foraging.heading(matrices),
+                               atol=1e-12)
+    np.testing.assert_allclose(foraging.quat_yaw(torch.from_numpy(quats)).numpy(),
+                               foraging.quat_yaw(quats), rtol=0, atol=1e-15)

@@ -36,3 +36,16 @@ def test_parts_of_the_wrong_size_are_refused():
     layout = ObservationLayout(n_kinds=2, n_bins=20, n_intero=2)
     with pytest.raises(ValueError, match="do not fit the layout"):
         layout.flatten(np.zeros(27), np.zeros(20), np.zeros(2))
+
+
+def test_torch_parts_give_the_numpy_layouts_observation_on_their_device():
+    import torch
+    layout = ObservationLayout(n_kinds=2, n_bins=3, n_intero=2)
+    rs = np.random.RandomState(0)
+    parts = ((rs.randn(4, 13), rs.randn(4, 14).astype(np.float32)), rs.rand(4, 6),
+             rs.randn(4, 2))
+    expected = layout.flatten(*parts)
+    got = layout.flatten(tuple(torch.from_numpy(p) for p in parts[0]),
+                         torch.from_numpy(parts[1]), torch.from_numpy(parts[2]))
+    assert isinstance(got, torch.Tensor) and got.dtype == torch.float32
+    np.testing.assert_array_equal(got.numpy(), expected)
