@@ -14,7 +14,6 @@ where they are, and the walker owns every degree of freedom of the model, so
 
 from __future__ import annotations
 
-import logging
 import os
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Mapping
@@ -28,9 +27,10 @@ from torchrl.envs import EnvBase
 
 from neural_homeostat.composer.tasks.base import PHYSICS_WARNINGS
 from neural_homeostat.envs import specs
-from neural_homeostat.homeostasis.actions import (check_nonfinite_mode,
-                                                  describe_nonfinite, prepare_action)
+from neural_homeostat.envs.episodes import count_step, step_limit, step_outcome
+from neural_homeostat.homeostasis.actions import ActionGate
 from neural_homeostat.homeostasis.bodies import Body
+from neural_homeostat.homeostasis.foraging import quat_yaw
 from neural_homeostat.homeostasis.rewards import RewardConfig
 from neural_homeostat.homeostasis.transition import (PhysicsOut, exteroception,
                                                      homeostatic_step, lattice_respawn)
@@ -41,8 +41,6 @@ _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 """The part of ``MjData`` that determines the next steps (state, controls, forces,
 warm start)."""
 
-log = logging.getLogger(__name__)
-
 
 def available_cores() -> int:
     """Cores this process may run on."""
@@ -50,14 +48,6 @@ def available_cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         return os.cpu_count() or 1
-
-
-def quat_yaw(quat: np.ndarray) -> np.ndarray:
-    """Heading of the body x axis projected on the floor, from ``(w, x, y, z)``."""
-    # np.linalg.norm's own arithmetic, without its dispatch (called every step).
-    q = quat / np.sqrt(np.add.reduce(quat * quat, axis=-1, keepdims=True))
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
 
 
 class BodyState:
@@ -115,6 +105,8 @@ class BatchedHomeostatEnv(EnvBase):
     (MuJoCo releases the GIL), so one process can use several cores; results do not
     depend on the thread count. Environments that end
     are reset through TorchRL's ``_reset`` mask; the others keep their state.
+    Episodes are truncated at ``max_episode_steps`` or at the task's ``time_limit``,
+    on the step composer's would end (:mod:`neural_homeostat.envs.episodes`).
     Slot ``i`` draws from its own ``RandomState(slot_seeds[i])``, so a composer env
     seeded with ``slot_seeds[i]`` and given the same actions sees the same episode.
     ``config``, the task's config dataclass, is used as it is (``task_overrides`` on
@@ -138,11 +130,8 @@ class BatchedHomeostatEnv(EnvBase):
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         if physics_threads < 1:
             raise ValueError(f"physics_threads must be >= 1, got {physics_threads}")
-        check_nonfinite_mode(nonfinite_actions)
         batch = torch.Size([num_envs])
         super().__init__(device=device, batch_size=batch)
-        self.nonfinite_actions = nonfinite_actions
-        self._warned_nonfinite = False
         overrides = dict(task_overrides or {})
         overrides.pop("seed", None)
         if config is not None:
@@ -151,6 +140,7 @@ class BatchedHomeostatEnv(EnvBase):
         # ``seed``; each slot's episodes come from its own slot seed.
         self._composer = load(task, reward=reward, seed=seed, **overrides)
         self._task = self._composer.task
+        self._gate = ActionGate((num_envs, self._task.action_size), nonfinite_actions)
         if getattr(self._task.config, "terrain_per_episode", False):
             raise ValueError("the batched env shares one terrain across its "
                              "environments: use terrain_per_episode=False or the "
@@ -171,6 +161,10 @@ class BatchedHomeostatEnv(EnvBase):
         self.max_episode_steps = max_episode_steps
         cfg = self._task.config
         self._cfg = cfg
+        self.step_limit = step_limit(max_episode_steps, cfg.time_limit,
+                                     self._model.opt.timestep, cfg.physics.substeps)
+        """The control step that truncates an episode: ``max_episode_steps`` or the
+        task's ``time_limit``, whichever comes first (None: never)."""
         self._n_motors = self._task.n_motors
         self._n_kinds = len(cfg.food_kinds)
         self._food_kind = self._task.food_kind
@@ -200,6 +194,11 @@ class BatchedHomeostatEnv(EnvBase):
         self.action_spec = specs.action_spec(self.action_dim, batch, device)
         self.reward_spec = specs.reward_spec(batch, device)
         self.done_spec = specs.done_spec(batch, device)
+
+    @property
+    def nonfinite_actions(self) -> str:
+        """What an action holding NaN or an infinity does (see the class docstring)."""
+        return self._gate.nonfinite
 
     def close(self, *, raise_if_closed: bool = True) -> None:
         pool, self._pool = getattr(self, "_pool", None), None
@@ -328,9 +327,14 @@ class BatchedHomeostatEnv(EnvBase):
 
     # ------------------------------------------------------------------- resets
     def _reset_slot(self, i: int) -> None:
-        # Composer's reset, drawing from this slot's random state.
-        self._composer._random_state = self._rs[i]  # pylint: disable=protected-access
+        # Composer's reset, drawing from this slot's random stream: the env's own
+        # RandomState (the one its hooks are handed) takes the slot's state and gives
+        # it back after the draws, so the slot's stream runs on as if composer had
+        # drawn from it directly.
+        stream = self._composer.random_state
+        stream.set_state(self._rs[i].get_state())
         self._composer.reset()
+        self._rs[i].set_state(stream.get_state())
         mujoco.mj_copyData(self._data[i], self._model, self._physics.data.ptr)
         self._body.load(i, self._task.body_state)
         self._food_xy[i] = self._task.food_xy
@@ -425,14 +429,7 @@ class BatchedHomeostatEnv(EnvBase):
           ValueError: the action's shape is not ``(num_envs, action_dim)``, or (with
             ``nonfinite_actions="raise"``) it holds NaN or infinite values.
         """
-        given = np.asarray(action, dtype=np.float64)
-        action, bad = prepare_action(given, (self.num_envs, self.action_dim),
-                                     self.nonfinite_actions)
-        if bad.any() and not self._warned_nonfinite:
-            self._warned_nonfinite = True
-            log.warning("actions held NaN or infinite values (%s): those steps end "
-                        "their episodes as physics errors (logged once per env)",
-                        describe_nonfinite(given))
+        action, bad = self._gate(np.asarray(action, dtype=np.float64))
         diverged = self._step_physics(action) | bad
         physics = PhysicsOut(walker_xy=self._qpos[:, :2], quat=self._qpos[:, 3:7],
                              diverged=diverged)
@@ -444,16 +441,11 @@ class BatchedHomeostatEnv(EnvBase):
         self._body.arrays = step.state
         if step.food_xy is not self._food_xy:
             self._food_xy[...] = step.food_xy
-        died, reward = step.died, step.reward
-        np.add(self._steps, 1, out=self._steps)
-        self._last_eaten[...] = step.eaten
-        self._physics_error[...] = diverged
-        capped = (np.zeros(self.num_envs, dtype=bool) if self.max_episode_steps is None
-                  else self._steps >= self.max_episode_steps)
+        count_step(self._steps, self._last_eaten, self._physics_error, step.eaten,
+                   diverged)
         out = self._observation(step.interoception)
-        out["reward"] = reward.astype(np.float32)[:, None]
-        out.update(specs.death_flags(died[:, None], capped[:, None],
-                                     self.death_is_terminal))
+        out.update(step_outcome(step.reward, step.died, self._steps, self.step_limit,
+                                self.death_is_terminal))
         return out
 
     def _step(self, tensordict: TensorDictBase) -> TensorDict:

@@ -10,6 +10,7 @@ from torchrl.envs import EnvBase
 
 from neural_homeostat.composer.tasks.base import TERMINATION_PHYSICS
 from neural_homeostat.envs import specs
+from neural_homeostat.envs.episodes import step_outcome
 
 
 class ComposerHomeostatEnv(EnvBase):
@@ -79,13 +80,14 @@ class ComposerHomeostatEnv(EnvBase):
         self._steps += 1
         physics_error = self._task.termination_cause == TERMINATION_PHYSICS
         died = ts.last() and (self._task.termination_cause is not None)
-        capped = (self.max_episode_steps is not None
-                  and self._steps >= self.max_episode_steps)
-        truncated = (ts.last() and not died) or capped
         out = self._obs_td(ts.observation, physics_error)
-        out["reward"] = torch.tensor([ts.reward or 0.0], dtype=torch.float32)
-        out.update(specs.death_flags(torch.tensor([died]), torch.tensor([truncated]),
-                                     self.death_is_terminal))
+        # The batched envs' rule, for N = 1; composer's own time limit ends the
+        # episode without a death (``ended``).
+        outcome = step_outcome(np.array([ts.reward or 0.0]), np.array([died]),
+                               np.array([self._steps]), self.max_episode_steps,
+                               self.death_is_terminal,
+                               ended=np.array([ts.last() and not died]))
+        out.update({key: torch.from_numpy(value[0]) for key, value in outcome.items()})
         return TensorDict(out, batch_size=[], device=self.device)
 
     def _set_seed(self, seed: int | None) -> None:

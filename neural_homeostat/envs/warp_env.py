@@ -25,16 +25,14 @@ from __future__ import annotations
 
 from typing import Any, Mapping, Optional
 
-import logging
-
-import numpy as np
 import torch
 
 from neural_homeostat.envs import specs
+from neural_homeostat.envs.episodes import count_step, step_limit, step_outcome
 from neural_homeostat.envs.warp_physics import WarpPhysics
 from neural_homeostat.homeostasis import placement
-from neural_homeostat.homeostasis.actions import (check_nonfinite_mode,
-                                                  describe_nonfinite, prepare_action)
+from neural_homeostat.homeostasis.actions import ActionGate
+from neural_homeostat.homeostasis.foraging import quat_yaw
 from neural_homeostat.homeostasis.rewards import RewardConfig
 from neural_homeostat.homeostasis.transition import (PhysicsOut, exteroception,
                                                      homeostatic_step)
@@ -42,14 +40,6 @@ from neural_homeostat.registry import load
 
 FLOAT = torch.float64
 """The homeostat's dtype on the device (the physics runs in MuJoCo Warp's float32)."""
-
-log = logging.getLogger(__name__)
-
-
-def quat_yaw(quat: torch.Tensor) -> torch.Tensor:
-    """Heading of the body x axis projected on the floor, from ``(w, x, y, z)``."""
-    w, x, y, z = quat.unbind(-1)
-    return torch.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 class WarpHomeostatEnv:
@@ -61,7 +51,9 @@ class WarpHomeostatEnv:
       reward: the reward definition (its death semantics set the done flags).
       num_envs: environments stepped together (thousands on a GPU).
       seed: seeds the shared model and the env's torch generator.
-      max_episode_steps: truncate episodes after this many control steps (None: never).
+      max_episode_steps: truncate episodes after this many control steps (None: never);
+        the task's ``time_limit`` truncates them too, on the step composer's would end
+        (:mod:`neural_homeostat.envs.episodes`).
       device: ``cuda`` (or ``cuda:N``), or ``cpu`` for MuJoCo Warp's CPU device.
       config: the task's config dataclass (None: its defaults).
       unit_actions: the policy acts in [0, 1]; the collector maps its actions with
@@ -85,12 +77,12 @@ class WarpHomeostatEnv:
         if max_episode_steps is not None and max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be >= 1 or None, got "
                              f"{max_episode_steps}")
-        self.nonfinite_actions = check_nonfinite_mode(nonfinite_actions)
-        self._warned_nonfinite = False
         overrides = {} if config is None else {"config": config}
         composer_env = load(task, reward=reward, seed=seed, **overrides)
         composer_env.reset()  # compiles the model, draws the terrain
         self._task = composer_env.task
+        self._gate = ActionGate((int(num_envs), self._task.action_size),
+                                nonfinite_actions)
         cfg = self._task.config
         self._cfg = cfg
         model, data = composer_env.physics.model.ptr, composer_env.physics.data.ptr
@@ -102,6 +94,9 @@ class WarpHomeostatEnv:
         self.reward_config = reward
         self.death_is_terminal = bool(reward.death_is_terminal)
         self.max_episode_steps = max_episode_steps
+        self.step_limit = step_limit(max_episode_steps, cfg.time_limit,
+                                     model.opt.timestep, cfg.physics.substeps)
+        """The control step that truncates an episode (None: never)."""
         self._world = self._task.world
         self._body = self._task.body
         self._n_motors = self._task.n_motors
@@ -136,6 +131,11 @@ class WarpHomeostatEnv:
         self.reset_slots()
 
     # ---------------------------------------------------------------- plumbing
+    @property
+    def nonfinite_actions(self) -> str:
+        """What an action holding NaN or an infinity does (see the class docstring)."""
+        return self._gate.nonfinite
+
     @property
     def task(self):
         """The composer task whose compiled model and rules the batch shares."""
@@ -194,8 +194,7 @@ class WarpHomeostatEnv:
         extero = exteroception(self._world, q64[:, :2], quat_yaw(q64[:, 3:7]),
                                self._food_xy)
         intero = self._body.interoception(self._state)
-        obs = torch.cat([qpos[:, 2:], qvel, extero.to(torch.float32),
-                         intero.to(torch.float32)], dim=1)
+        obs = self._layout.flatten((qpos[:, 2:], qvel), extero, intero)
         return {specs.OBSERVATION: obs,
                 specs.INTEROCEPTION: intero.to(torch.float32),
                 specs.EATEN: self._last_eaten.clone(),
@@ -214,14 +213,8 @@ class WarpHomeostatEnv:
           (float32) and ``done``, ``terminated``, ``truncated``, each ``(num_envs, 1)``.
           Environments that are done are not reset: call :meth:`reset_slots`.
         """
-        given = torch.as_tensor(action, device=self.device, dtype=FLOAT)
-        action, bad = prepare_action(given, (self.num_envs, self.action_dim),
-                                     self.nonfinite_actions)
-        if not self._warned_nonfinite and bool(bad.any()):
-            self._warned_nonfinite = True
-            log.warning("actions held NaN or infinite values (%s): those steps end "
-                        "their episodes as physics errors (logged once per env)",
-                        describe_nonfinite(given))
+        action, bad = self._gate(torch.as_tensor(action, device=self.device,
+                                                 dtype=FLOAT))
         self.physics.ctrl.copy_(action[:, :self._n_motors])
         self.physics.step()
         diverged = self.physics.diverged() | bad
@@ -238,17 +231,11 @@ class WarpHomeostatEnv:
         self._state = {k: torch.as_tensor(v, dtype=FLOAT, device=self.device)
                        for k, v in step.state.items()}
         self._food_xy = step.food_xy
-        self._steps += 1
-        self._last_eaten = step.eaten.to(torch.int64)
-        self._physics_error = diverged
-        if self.max_episode_steps is None:
-            capped = torch.zeros_like(diverged)
-        else:
-            capped = self._steps >= self.max_episode_steps
+        count_step(self._steps, self._last_eaten, self._physics_error, step.eaten,
+                   diverged)
         result = self.observation_arrays()
-        result["reward"] = step.reward.to(torch.float32)[:, None]
-        result.update(specs.death_flags(step.died[:, None], capped[:, None],
-                                        self.death_is_terminal))
+        result.update(step_outcome(step.reward, step.died, self._steps, self.step_limit,
+                                   self.death_is_terminal))
         return result
 
     # ------------------------------------------------------------------- state
@@ -274,10 +261,11 @@ class WarpHomeostatEnv:
         dev = self.device
         self._food_xy = state["food_xy"].to(dev, FLOAT)
         self._state = {k: v.to(dev, FLOAT) for k, v in state["body"].items()}
-        self._steps = state["steps"].to(dev)
-        self._last_eaten = state["last_eaten"].to(dev)
-        self._physics_error = state["physics_error"].to(dev)
+        # Copies: the step counts into these in place (episodes.count_step).
+        self._steps = state["steps"].to(dev, copy=True)
+        self._last_eaten = state["last_eaten"].to(dev, copy=True)
+        self._physics_error = state["physics_error"].to(dev, copy=True)
         self._generator.set_state(state["generator"])
 
 
-__all__ = ["WarpHomeostatEnv", "quat_yaw"]
+__all__ = ["WarpHomeostatEnv"]

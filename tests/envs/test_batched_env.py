@@ -7,7 +7,8 @@ from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 import neural_homeostat as nh
-from neural_homeostat.envs.batched import BatchedHomeostatEnv, quat_yaw
+from neural_homeostat.envs.batched import BatchedHomeostatEnv
+from neural_homeostat.homeostasis.foraging import quat_yaw
 from neural_homeostat.envs.composer_env import ComposerHomeostatEnv
 from neural_homeostat.envs.factory import make_env
 from neural_homeostat.homeostasis.rewards import RewardConfig

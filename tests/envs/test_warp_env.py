@@ -12,7 +12,7 @@ pytest.importorskip("mujoco_warp", reason="MuJoCo Warp is not installed: "
                     'pip install -e ".[gpu]"')
 
 from neural_homeostat.envs import specs  # noqa: E402
-from neural_homeostat.envs.warp_env import WarpHomeostatEnv, quat_yaw  # noqa: E402
+from neural_homeostat.envs.warp_env import WarpHomeostatEnv  # noqa: E402
 from neural_homeostat.homeostasis import foraging  # noqa: E402
 from neural_homeostat.homeostasis.rewards import PAPER_REWARDS  # noqa: E402
 from neural_homeostat.homeostasis.transition import (PhysicsOut, exteroception,  # noqa: E402
@@ -63,7 +63,7 @@ def test_a_step_is_the_numpy_cores_step_for_the_same_physics(which, request):
     for key in ("done", "terminated", "truncated"):
         np.testing.assert_array_equal(out[key].numpy(), flags[key])
     # the observation: proprioception, the sensor over the respawned food, interoception
-    extero = exteroception(env._world, q[:, :2], quat_yaw(torch.as_tensor(q[:, 3:7])).numpy(),
+    extero = exteroception(env._world, q[:, :2], foraging.quat_yaw(q[:, 3:7]),
                            env._food_xy.numpy())
     expected = np.concatenate([q[:, 2:], env.physics.qvel.double().numpy(), extero,
                                step.interoception], axis=1)
@@ -111,6 +111,17 @@ def test_the_step_cap_truncates_and_nonfinite_actions_are_refused(env):
     assert out["truncated"].all() and out[specs.STEP_COUNT].eq(3).all()
     with pytest.raises(ValueError, match="NaN"):
         env.step_arrays(torch.full((N, 8), float("nan"), dtype=torch.float64))
+
+
+def test_the_task_time_limit_truncates_on_the_step_composer_ends():
+    from neural_homeostat.registry import make_config
+    # 0.1 s of 0.05 s steps: composer's clock reads 0.0999... after two, so step 3.
+    env = WarpHomeostatEnv("trp", PAPER_REWARDS["cartpole"], num_envs=2, seed=0,
+                           device="cpu", config=make_config("trp", time_limit=0.1))
+    for step in (1, 2, 3):
+        out = env.step_arrays(torch.zeros(2, 8, dtype=torch.float64))
+        assert bool(out["truncated"].all()) is (step == 3), step
+    assert not out["terminated"].any() and out[specs.STEP_COUNT].eq(3).all()
 
 
 def test_the_env_state_round_trips(env):
