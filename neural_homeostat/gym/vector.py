@@ -12,7 +12,6 @@ seeds and actions: ``reset(seed=s)`` seeds it with ``s + i``, as gymnasium's
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Any, Sequence
 
 import gymnasium
@@ -46,10 +45,11 @@ class HomeostatVectorEnv(VectorEnv):
       physics_threads: threads stepping the slots' physics (results do not depend on it).
       **overrides: fields of the task's config (``seed`` seeds the shared model, the
         thermal terrain and the slots until ``reset(seed=...)``). The task's
-        ``time_limit`` is not applied by the batch: use ``max_episode_steps``.
+        ``time_limit`` truncates on the step :class:`HomeostatEnv`'s would.
 
     Observations ``(num_envs, obs_dim)`` float32, actions ``(num_envs, action_dim)`` in
-    [-1, 1], rewards float64, ``terminated`` on death, ``truncated`` at the step limit.
+    [-1, 1], rewards float64, ``terminated`` on death, ``truncated`` at the step or
+    time limit.
     ``info`` has the keys of :class:`HomeostatEnv`'s, batched with gymnasium's ``_key``
     masks; no rendering.
     """
@@ -63,9 +63,6 @@ class HomeostatVectorEnv(VectorEnv):
         if max_episode_steps is not None and max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be >= 1 or None, "
                              f"got {max_episode_steps}")
-        if not math.isinf(overrides.get("time_limit", math.inf)):
-            raise ValueError("the vector env does not apply the task's time_limit: "
-                             "use max_episode_steps")
         reward = RewardConfig.named(reward) if isinstance(reward, str) else reward
         seed = overrides.pop("seed", None)
         if seed is None:

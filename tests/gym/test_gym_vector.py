@@ -105,6 +105,10 @@ def test_bad_calls_raise_a_clear_exception(call, error, message):
         call(HomeostatVectorEnv(num_envs=2))
 
 
-def test_a_task_time_limit_is_refused_in_favour_of_max_episode_steps():
-    with pytest.raises(ValueError, match="max_episode_steps"):
-        HomeostatVectorEnv(num_envs=1, time_limit=10.0)
+def test_a_task_time_limit_truncates_on_the_step_the_single_env_does():
+    # 0.225 s: the 5th control step of 0.05 s, as HomeostatEnv's (test_gym_env).
+    envs = HomeostatVectorEnv(num_envs=2, time_limit=0.225, seed=0)
+    envs.reset(seed=0)
+    flags = [envs.step(np.zeros((2, 8)))[2:4] for _ in range(6)]
+    assert [bool(t.any()) for t, _ in flags] == [False] * 6
+    assert [bool(tr.all()) for _, tr in flags] == [False] * 4 + [True, False]
