@@ -10,7 +10,7 @@ The config lives in ``conf/`` (see ``conf/config.yaml``); the loop in
 SIGTERM (what Slurm sends first) likewise with 143, so a scheduler may requeue it.
 A run never writes into another run's directory: ``hydra.run.dir=`` (or, with ``-m``,
 ``hydra.sweep.dir=``) must be new or empty, and a directory a run is writing in is
-locked (``neural_homeostat.training.run_dir``); both are checked before Hydra writes.
+locked (``neural_homeostat.runs``); both are checked before Hydra writes.
 """
 
 from __future__ import annotations
@@ -29,14 +29,14 @@ from omegaconf import DictConfig  # noqa: E402
 
 import neural_homeostat.envs.factory  # noqa: E402,F401  (its imports set warning filters)
 
-from neural_homeostat.cli import (hydra_job_started, remove_fresh_hydra_dirs,  # noqa: E402
-                                  remove_if_fresh, run_hydra)
+from neural_homeostat.hydra_cli import (claim_command_line, hydra_job_started,  # noqa: E402
+                                        remove_fresh_hydra_dirs, resolve_resume,
+                                        run_hydra)
+from neural_homeostat.runs.files import remove_if_fresh  # noqa: E402
 from neural_homeostat.training import (CheckpointError, ConfigError,  # noqa: E402
                                        RunDirError, TrainingInterrupted,
                                        register_configs, train)
 from neural_homeostat.training.progress_report import stop, sweep_job  # noqa: E402
-from neural_homeostat.training.run_dir import (claim_command_line,  # noqa: E402
-                                               unstarted_run)
 from neural_homeostat.training.runtime import (Terminated,  # noqa: E402
                                                raise_terminated, terminate_as_interrupt)
 
@@ -80,44 +80,6 @@ def main(cfg: DictConfig) -> dict:
 def stop_message(status: int) -> str:
     """What a run stopped before its first iteration says: by Ctrl-C (130) or SIGTERM."""
     return "terminated (SIGTERM)" if status == Terminated.exit_status else "interrupted"
-
-
-def resolve_resume(argv: list[str]) -> None:
-    """Checks ``resume=`` before Hydra makes any directory, and accepts the run
-    directory, its ``checkpoints/`` folder or its ``checkpoints/last.pt``: the argument
-    is rewritten to the run directory, written for Hydra's grammar. The directory may be
-    given as the shell hands it over (``resume=multirun/.../0_reward=shaped``, a space
-    in it: what ``runtime.interrupted`` prints, quoted with shlex) or in Hydra's own
-    syntax (escaped, or in quotes). Raises CheckpointError naming what is wrong."""
-    from pathlib import Path
-
-    from neural_homeostat.cli import UsageError, hydra_unescape, hydra_value
-    from neural_homeostat.training import checkpoint as ckpt
-
-    for i, arg in enumerate(argv):
-        key, _, value = arg.partition("=")
-        if key.lstrip("+") != "resume" or value in ("", "null", "None"):
-            continue
-        path = Path(value)
-        if not path.exists():  # not a path as given: maybe one in Hydra's syntax
-            path = Path(hydra_unescape(value))
-            if not path.exists():
-                path = Path(value)
-        if path.is_file():
-            if path.name != ckpt.LAST or path.parent.name != "checkpoints":
-                raise CheckpointError(f"resume={value}: a run continues from its "
-                                      f"checkpoints/{ckpt.LAST}; give the run directory")
-            path = path.parent.parent
-        elif path.is_dir() and path.name == "checkpoints":
-            path = path.parent
-        if not (ckpt.checkpoint_dir(path) / ckpt.LAST).is_file() \
-                and not unstarted_run(path):  # (killed before its first checkpoint)
-            raise CheckpointError(f"no checkpoint at {ckpt.checkpoint_dir(path) / ckpt.LAST}"
-                                  f" (resume={value})")
-        try:
-            argv[i] = f"{key}={hydra_value(str(path))}"
-        except UsageError as err:
-            raise CheckpointError(f"resume={value}: {err}") from None
 
 
 if __name__ == "__main__":

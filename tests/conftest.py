@@ -1,11 +1,39 @@
-"""Test-wide set-up: headless rendering before anything imports dm_control."""
+"""Test-wide set-up: headless rendering before anything imports dm_control; configs
+composed from ``conf/`` with Hydra's compose API; a Ctrl-C at a chosen iteration."""
 
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
+from hydra import compose, initialize_config_dir  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def _compose(*overrides: str, experiment: str | None = "tiny") -> DictConfig:
+    from neural_homeostat.training import register_configs
+
+    register_configs()
+    chosen = [] if experiment is None else [f"experiment={experiment}"]
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose("config", overrides=[*chosen, *overrides])
+
+
+@pytest.fixture
+def conf_dir() -> Path:
+    """The repository's ``conf/``."""
+    return CONF
+
+
+@pytest.fixture(scope="session")
+def compose_config():
+    """``compose_config(*overrides, experiment="tiny")``: the config train.py would get
+    (``experiment=None`` leaves the default experiment)."""
+    return _compose
 
 
 @pytest.fixture

@@ -41,9 +41,9 @@ The folder shows three kinds of module:
   draws every figure, :mod:`.analysis.table` builds the results table. The notebooks
   in ``notebooks/`` use this package only.
 
-:mod:`.runs` reads training run directories (config, metrics, summary) for
-``sweep_report``, ``figures`` and the results table; it is to move into a package of
-its own that owns a run's files.
+Training run directories (config, metrics, summary) are read for ``sweep_report``,
+``figures`` and the results table by :mod:`neural_homeostat.runs.read`, in the package
+that owns a run's files.
 
 A command never imports another's internals: what two commands share lives in
 :mod:`.driving` or :mod:`.analysis`. (``choice`` runs the ``clamping`` command itself,

@@ -42,7 +42,7 @@ import pandas as pd
 from neural_homeostat.cli import parse_args, run_main
 from neural_homeostat.experiments import common
 from neural_homeostat.experiments.analysis import plots, results, table
-from neural_homeostat.experiments.runs import FRAMES, Run, curves, read_runs
+from neural_homeostat.runs.read import FRAMES, Run, curves, read_runs
 
 FIGURES_FOLDER = "figures"
 

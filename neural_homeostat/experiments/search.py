@@ -40,6 +40,7 @@ from typing import Any, Optional, Sequence
 import pandas as pd
 
 from neural_homeostat.cli import UsageError, parse_args, run_main
+from neural_homeostat.runs.layout import METRICS_FILE, SUMMARY_FILE, last_checkpoint
 
 JOURNAL, TRIALS, FIGURE = "journal.log", "trials.csv", "search.png"
 
@@ -209,7 +210,7 @@ class Search:
 
     def command(self, params: dict[str, Any], run_dir: Path, seed: int) -> list[str]:
         cfg = self.cfg
-        if (run_dir / "checkpoints" / "last.pt").is_file():
+        if last_checkpoint(run_dir).is_file():
             return [sys.executable, str(self.script), f"resume={run_dir}"]
         return [sys.executable, str(self.script), f"experiment={cfg.base}",
                 f"env={cfg.env}", f"reward={cfg.reward}", f"seed={seed}",
@@ -236,8 +237,8 @@ class Search:
         if done.returncode != 0:
             raise RuntimeError(f"trial {number} seed {seed} failed (exit "
                                f"{done.returncode}); see {log}")
-        summary = json.loads((run_dir / "summary.json").read_text())
-        metrics = pd.read_csv(run_dir / "metrics.csv")
+        summary = json.loads((run_dir / SUMMARY_FILE).read_text())
+        metrics = pd.read_csv(run_dir / METRICS_FILE)
         train_s = float((metrics["train/time_collect_s"]
                          + metrics["train/time_update_s"]).sum())
         return {"length": float(summary["eval"]["eval/length_mean"]),

@@ -33,7 +33,7 @@ import pandas as pd
 from neural_homeostat.cli import parse_args, run_main
 from neural_homeostat.experiments import common
 from neural_homeostat.experiments.analysis import plots, results
-from neural_homeostat.experiments.runs import (DEATHS, LENGTH_COLUMNS, Run, curves,
+from neural_homeostat.runs.read import (DEATHS, LENGTH_COLUMNS, Run, curves,
                                                find_run_dirs, read_runs)
 
 FIGURE_FILE = "sweep.png"

@@ -7,9 +7,11 @@ line). ``register_configs()`` stores the structured configs Hydra composes
 the experiments use; the modules behind them are its internals.
 """
 
-from neural_homeostat.training.checkpoint import LAST as LAST_CHECKPOINT
-from neural_homeostat.training.checkpoint import CheckpointError, checkpoint_dir
-from neural_homeostat.training.checkpoint import load as load_checkpoint
+from neural_homeostat.runs.checkpoint import LAST as LAST_CHECKPOINT
+from neural_homeostat.runs.checkpoint import CheckpointError, checkpoint_dir
+from neural_homeostat.runs.checkpoint import load as load_checkpoint
+from neural_homeostat.runs.files import RunDirError
+from neural_homeostat.runs.policy_file import read_policy_file, write_policy_file
 from neural_homeostat.training.config import (ENV_SCHEMAS, ConfigError, RewardSchema,
                                               TrainConfig, register_configs,
                                               reward_config, task_config)
@@ -19,18 +21,15 @@ from neural_homeostat.training.factories import (Learner, env_maker, env_sizes,
                                                  make_collector, make_learner,
                                                  make_models)
 from neural_homeostat.training.loop import train
-from neural_homeostat.training.policy import (ACTOR, policy_sizes, read_policy,
-                                              read_policy_file, write_policy_file)
-from neural_homeostat.training.run_dir import RunDirError
+from neural_homeostat.training.policy import ACTOR, policy_sizes, read_policy
 from neural_homeostat.training.runtime import TrainingInterrupted, torch_threads
-from neural_homeostat.training.timing import compose_config, time_one_iteration
 from neural_homeostat.training.update import ppo_update
 
 __all__ = ["ACTOR", "CheckpointError", "ConfigError", "ENV_SCHEMAS", "EvalResult",
            "LAST_CHECKPOINT",
            "Learner", "RewardSchema", "RunDirError", "TrainConfig", "TrainingInterrupted",
-           "checkpoint_dir", "compose_config", "env_maker", "env_sizes",
+           "checkpoint_dir", "env_maker", "env_sizes",
            "load_checkpoint", "make_collector", "make_learner", "make_models",
            "policy_sizes", "ppo_update", "read_policy", "read_policy_file", "write_policy_file", "register_configs", "run_episodes",
-           "reward_config", "task_config", "time_one_iteration", "torch_threads",
+           "reward_config", "task_config", "torch_threads",
            "train"]

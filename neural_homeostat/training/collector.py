@@ -20,7 +20,7 @@ log-prob in one call without distribution objects
 ``torch.inference_mode`` (no autograd bookkeeping per operation), the action mapped to
 [-1, 1] in numpy and writes through numpy views of the preallocated batch. Each gives
 the same values as the general path (tests hold them to it);
-``scripts/profile_step.py`` prints the split of one step. (Splitting the batch into
+``neural_homeostat/diagnostics/profile_step.py`` prints the split of one step. (Splitting the batch into
 groups whose physics overlaps the other groups' policy was measured slower than this
 on a 2-core machine, and it would change the shapes the policy's float32 kernels see,
 hence their rounding, and the random stream, so it is not offered; README's

@@ -32,7 +32,7 @@ from neural_homeostat.envs.factory import BACKENDS
 from neural_homeostat.homeostasis.rewards import PAPER_REWARDS, REWARDS, RewardConfig
 from neural_homeostat.registry import TASKS, validate_config
 from neural_homeostat.seeds import check_seed
-from neural_homeostat.training.run_dir import claim_sweep_dir, unused_path
+from neural_homeostat.runs.directory import claim_sweep_dir, unused_path
 
 
 class ConfigError(ValueError):

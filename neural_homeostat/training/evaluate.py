@@ -15,11 +15,15 @@ import numpy as np
 import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase
+from omegaconf import DictConfig
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from neural_homeostat.envs import specs
+from neural_homeostat.training import factories
 from neural_homeostat.training.metrics import (END_CAP, END_DEATH, END_PHYSICS,
                                                classify_ends)
+from neural_homeostat.training.runtime import torch_threads
+from neural_homeostat.training.schedule import Stream, derive_seed
 
 
 @dataclasses.dataclass
@@ -120,4 +124,21 @@ def nan_metrics(keys: Sequence[str]) -> dict[str, float]:
     return {k: math.nan for k in keys}
 
 
-__all__ = ["EvalResult", "evaluate", "nan_metrics"]
+def make_eval_env(cfg: DictConfig, env_root: int) -> EnvBase:
+    """The evaluation environments (``cfg.eval.episodes`` of them), seeded once; each
+    evaluation reseeds them (:func:`test_runs`)."""
+    return factories.env_maker(cfg, evaluation=True)(
+        cfg.eval.episodes, derive_seed(env_root, Stream.EVAL_ENV), cfg.eval.max_steps)
+
+
+def test_runs(done: int, cfg: DictConfig, eval_env, learner: factories.Learner,
+              env_root: int, task: Any, device: torch.device) -> EvalResult:
+    """The evaluation after ``done`` iterations, seeded from (seed, done)."""
+    eval_env.set_seed(derive_seed(env_root, Stream.EVAL_ENV, done))
+    torch.manual_seed(derive_seed(cfg.seed, Stream.EVAL_TORCH, done))
+    with torch_threads(cfg.threads.collect):
+        return evaluate(eval_env, learner.actor, cfg.eval.max_steps, task.food_kinds,
+                        task.viability_bound, device)
+
+
+__all__ = ["make_eval_env", "test_runs", "EvalResult", "evaluate", "nan_metrics"]

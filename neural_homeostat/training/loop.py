@@ -21,48 +21,39 @@ uninterrupted run exactly (see :mod:`~neural_homeostat.training.run_state`).
 
 from __future__ import annotations
 
-import json
-import logging
 import time
 from pathlib import Path
 from typing import Any, Sequence
 
 import torch
 from omegaconf import DictConfig
-from torchrl.envs import EnvBase
 from tqdm.contrib.logging import logging_redirect_tqdm
 
+from neural_homeostat.runs.lock import locked
 from neural_homeostat.training import factories
 from neural_homeostat.training.config import task_config, validate
-from neural_homeostat.training.evaluate import EvalResult, evaluate, nan_metrics
+from neural_homeostat.training.evaluate import (EvalResult, make_eval_env, nan_metrics,
+                                               test_runs)
 from neural_homeostat.training.loggers import open_loggers
 from neural_homeostat.training.metrics import (batch_episodes, batch_metrics, columns,
                                                eval_keys)
 from neural_homeostat.training.progress_report import (Job, ProgressReport, log_lines,
                                                        plan_lines, summary_lines)
-from neural_homeostat.training.run_dir import locked, write_text_atomic
-from neural_homeostat.training.run_state import (CONFIG_FILE, Progress, begin, container,
-                                                 flat, open_run, report_line,
-                                                 restore_collector, run_directory, save,
-                                                 summary, unsaved_start)
+from neural_homeostat.training.run_state import (
+    Progress, begin, container, finish, flat, open_run, report_line, restore_collector,
+    run_directory, save, summary, unsaved_start, write_summary)
 from neural_homeostat.training.runtime import (TrainingInterrupted, stopped,
                                                torch_threads, watch_ctrl_c)
 from neural_homeostat.training.schedule import Stream, derive_seed, linear_lr
 from neural_homeostat.training.update import ppo_update
 
-log = logging.getLogger(__name__)
-
-SUMMARY_FILE = "summary.json"
-"""The final evaluation, at the root of the run directory."""
-
-
 def train(cfg: DictConfig, run_dir: str | Path | None = None,
           overrides: Sequence[str] = (), job: Job | None = None) -> dict[str, Any]:
     """Runs one training run, or continues one (``cfg.resume``); returns the summary.
 
-    The run holds its directory's lock throughout (:mod:`~neural_homeostat.training.
-    run_dir`): a second writer fails at once, and a new run never writes into a
-    directory that holds another run's files.
+    The run holds its directory's lock throughout (:mod:`~neural_homeostat.runs.lock`):
+    a second writer fails at once, and a new run never writes into a directory that
+    holds another run's files.
 
     Args:
       cfg: the composed config (``conf/config.yaml``).
@@ -162,55 +153,10 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
             collector.shutdown(raise_on_error=False)
             eval_env.close(raise_if_closed=False)
 
-    out = summary(cfg, task.name, progress, result)
-    write_text_atomic(run_dir / SUMMARY_FILE, json.dumps(out, indent=2))
+    out = write_summary(run_dir, summary(cfg, task.name, progress, result))
     log_lines(summary_lines(out, run_dir, cfg, time.monotonic() - started, job,
                             resumed=resuming))
     return out
-
-
-def finish(cfg: DictConfig, run_dir: Path, progress: Progress,
-           learner: factories.Learner, env_root: int, task: Any,
-           device: torch.device) -> dict[str, Any]:
-    """A run whose checkpoint holds all its iterations: its ``summary.json``; or, when
-    the run was killed after its last checkpoint and before writing that file, the
-    final evaluation again (seeded as it was, from (seed, iteration)) and the summary
-    it gives, the same as the lost one."""
-    path = run_dir / SUMMARY_FILE
-    try:
-        out = json.loads(path.read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
-        log.info("%s has completed all %d iterations but has no %s: evaluating its "
-                 "last checkpoint", run_dir, cfg.iterations, SUMMARY_FILE)
-    else:
-        log.info("%s has completed all %d iterations", run_dir, cfg.iterations)
-        return out
-    eval_env = make_eval_env(cfg, env_root)
-    try:
-        result = test_runs(progress.iteration, cfg, eval_env, learner, env_root, task,
-                           device)
-    finally:
-        eval_env.close(raise_if_closed=False)
-    out = summary(cfg, task.name, progress, result)
-    write_text_atomic(path, json.dumps(out, indent=2))
-    return out
-
-
-def make_eval_env(cfg: DictConfig, env_root: int) -> EnvBase:
-    """The evaluation environments (``cfg.eval.episodes`` of them), seeded once; each
-    evaluation reseeds them (:func:`test_runs`)."""
-    return factories.env_maker(cfg, evaluation=True)(
-        cfg.eval.episodes, derive_seed(env_root, Stream.EVAL_ENV), cfg.eval.max_steps)
-
-
-def test_runs(done: int, cfg: DictConfig, eval_env, learner: factories.Learner,
-              env_root: int, task: Any, device: torch.device) -> EvalResult:
-    """The evaluation after ``done`` iterations, seeded from (seed, done)."""
-    eval_env.set_seed(derive_seed(env_root, Stream.EVAL_ENV, done))
-    torch.manual_seed(derive_seed(cfg.seed, Stream.EVAL_TORCH, done))
-    with torch_threads(cfg.threads.collect):
-        return evaluate(eval_env, learner.actor, cfg.eval.max_steps, task.food_kinds,
-                        task.viability_bound, device)
 
 
 def iterate(k: int, cfg: DictConfig, collector, learner: factories.Learner,
@@ -250,5 +196,4 @@ def iterate(k: int, cfg: DictConfig, collector, learner: factories.Learner,
     }
 
 
-__all__ = ["CONFIG_FILE", "SUMMARY_FILE", "TrainingInterrupted", "finish", "iterate",
-           "make_eval_env", "test_runs", "train"]
+__all__ = ["TrainingInterrupted", "iterate", "train"]

@@ -1,24 +1,20 @@
 """The policy in a checkpoint: what training writes and the experiments read back.
 
-A checkpoint (:mod:`~neural_homeostat.training.checkpoint`) holds the actor's
+A checkpoint (:mod:`~neural_homeostat.runs.checkpoint`) holds the actor's
 ``state_dict`` under :data:`ACTOR`, beside the run's config, whose ``agent`` node
 sets the networks (:func:`make_models` builds them, for training and for reading a
 policy back). :func:`policy_state` is what training stores of its actor,
 :func:`load_policy` puts it back into a learner's actor, and :func:`read_policy`
 rebuilds the actor from a loaded checkpoint alone.
 
-A policy file (:func:`write_policy_file`) is the part of a checkpoint that acting
-needs: the actor, the config's ``env``, ``reward`` and ``agent`` nodes, the iteration
-and frames, and a provenance record; a few hundred kB (the package's pretrained
-agents are such files). :func:`read_policy_file` gives back a payload that
-:func:`read_policy` and the experiments read like a checkpoint's.
+Policy files, the part of a checkpoint that acting needs, are written and read by
+:mod:`neural_homeostat.runs.policy_file`; :func:`read_policy` reads their payload as a
+checkpoint's.
 """
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-from typing import Any, Mapping, Optional
+from typing import Any, Mapping
 
 import torch
 from omegaconf import DictConfig, OmegaConf
@@ -26,11 +22,8 @@ from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule
 
 from neural_homeostat.agents import make_actor, make_critic
 from neural_homeostat.agents.normalization import RunningObservationNorm
+from neural_homeostat.runs.checkpoint import ACTOR
 from neural_homeostat.training.config import PPOConfig
-
-ACTOR = "actor"
-"""The checkpoint key of the actor's state dict."""
-
 
 def make_models(agent: DictConfig, obs_dim: int, action_dim: int,
                 device: torch.device) -> tuple[ProbabilisticTensorDictSequential,
@@ -99,41 +92,5 @@ def read_policy(state: Mapping[str, Any]) -> ProbabilisticTensorDictSequential:
     return actor
 
 
-POLICY_FORMAT = "neural_homeostat-policy-1"
-"""The ``format`` entry of a policy file."""
-
-
-def write_policy_file(state: Mapping[str, Any], path: str | os.PathLike,
-                      provenance: Mapping[str, Any]) -> Path:
-    """Writes the policy of a loaded checkpoint ``state`` to ``path`` with
-    ``provenance`` (run, command, frames, test episode length, ...)."""
-    payload = {"format": POLICY_FORMAT, ACTOR: state[ACTOR],
-               "config": {key: state["config"][key] for key in ("env", "reward", "agent")},
-               "iteration": int(state["iteration"]), "frames": int(state["frames"]),
-               "provenance": dict(provenance)}
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(payload, path)
-    return path
-
-
-def read_policy_file(path: str | os.PathLike) -> Optional[dict[str, Any]]:
-    """The payload of a policy file, or None if ``path`` is not one (a checkpoint).
-
-    Raises:
-      ValueError: a policy file that lacks an entry.
-    """
-    try:
-        raw = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception:  # not a plain torch file (a checkpoint, or damaged)
-        return None
-    if not (isinstance(raw, dict) and raw.get("format") == POLICY_FORMAT):
-        return None
-    missing = [k for k in (ACTOR, "config", "iteration") if k not in raw]
-    if missing:
-        raise ValueError(f"policy file {path} lacks {', '.join(missing)}")
-    return raw
-
-
-__all__ = ["ACTOR", "POLICY_FORMAT", "load_policy", "make_models", "policy_sizes",
-           "policy_state", "read_policy", "read_policy_file", "write_policy_file"]
+__all__ = ["ACTOR", "load_policy", "make_models", "policy_sizes", "policy_state",
+           "read_policy"]

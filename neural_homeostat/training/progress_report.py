@@ -33,7 +33,8 @@ from typing import Any, Mapping, Sequence
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from neural_homeostat.cli import resume_command
+from neural_homeostat.runs.directory import resume_command
+from neural_homeostat.runs.layout import MULTIRUN_FILE, SUMMARY_FILE
 
 log = logging.getLogger(__name__)
 
@@ -104,7 +105,7 @@ def sweep_job(hydra_cfg: Any) -> Job | None:
 
         if not str(hydra_cfg.sweeper._target_).endswith("BasicSweeper"):
             return job
-        stored = OmegaConf.load(sweep_dir / "multirun.yaml").hydra
+        stored = OmegaConf.load(sweep_dir / MULTIRUN_FILE).hydra
         params = stored.sweeper.get("params") or {}
         arguments = [f"{k}={v}" for k, v in params.items()]
         arguments += list(stored.overrides.task)
@@ -126,7 +127,7 @@ def sweep_lines(job: Job, run_dir: Path | None) -> list[str]:
     finished, unfinished = [], []
     for number in range(1, job.number):
         for folder in _job_dirs(job, number):
-            (finished if (folder / "summary.json").is_file() else unfinished
+            (finished if (folder / SUMMARY_FILE).is_file() else unfinished
              ).append(folder)
     lines = [f"the sweep stopped in {job}; no further job starts"]
     if finished:
@@ -139,10 +140,10 @@ def sweep_lines(job: Job, run_dir: Path | None) -> list[str]:
         lines.append(f"not started ({len(later)}):")
         lines += [f"  python train.py {shlex.join(o)}" for o in later[:8]]
         if len(later) > 8:
-            lines.append(f"  and {len(later) - 8} more (see {job.sweep_dir / 'multirun.yaml'})")
+            lines.append(f"  and {len(later) - 8} more (see {job.sweep_dir / MULTIRUN_FILE})")
     elif job.total is None:
         lines.append(f"the jobs after {job} did not start (see "
-                     f"{job.sweep_dir / 'multirun.yaml'})")
+                     f"{job.sweep_dir / MULTIRUN_FILE})")
     return lines
 
 

@@ -12,31 +12,34 @@ from __future__ import annotations
 import collections
 import contextlib
 import dataclasses
+import json
 import logging
 import math
-import os
 import shutil
 from pathlib import Path
 from typing import Any, Sequence
 
 from omegaconf import DictConfig, OmegaConf
+import torch
 from omegaconf.errors import OmegaConfBaseException
 
-from neural_homeostat.training import checkpoint as ckpt
+from neural_homeostat.runs import checkpoint as ckpt
+from neural_homeostat.runs.directory import (check_new_run, foreign_files, has_checkpoint,
+                                             unstarted_run)
+from neural_homeostat.runs.files import (RunDirError, copy_atomic, remove_temporaries,
+                                         write_text_atomic)
+from neural_homeostat.runs.layout import (CONFIG_FILE, HYDRA_OWN_FILES, LOCK_FILE,
+                                          RESUMED_DIR, SUMMARY_FILE, last_checkpoint,
+                                          snapshot)
+from neural_homeostat.runs.lock import requeued
+from neural_homeostat.training import factories
 from neural_homeostat.training.collector import BatchCollector
 from neural_homeostat.training.config import ENV_SCHEMAS, ConfigError
+from neural_homeostat.training.evaluate import make_eval_env, test_runs
 from neural_homeostat.training.factories import Learner
-from neural_homeostat.cli import HYDRA_OWN_FILES
-from neural_homeostat.training.run_dir import (LOCK_FILE, RunDirError, check_new_run,
-                                               foreign_files, has_checkpoint,
-                                               remove_temporaries, requeued,
-                                               temporary_path, unstarted_run,
-                                               write_text_atomic)
 
 log = logging.getLogger(__name__)
 
-CONFIG_FILE = "config.yaml"
-"""The resolved config, at the root of the run directory."""
 RUNTIME_KEYS = ("resume", "progress", "device")
 """Keys a resumed run takes from its command line; the rest comes from the checkpoint."""
 
@@ -216,7 +219,7 @@ def open_run(cfg: DictConfig, run_dir: Path, overrides: Sequence[str] = ()
     (:func:`run_directory`), whose lock the caller holds: a new run (checkpoint None;
     the directory must hold no other run's files), or, with ``cfg.resume``, the
     stored run, whose killed writers' temporary files are removed. A requeued Slurm
-    job (:func:`~neural_homeostat.training.run_dir.requeued`) whose directory holds a
+    job (:func:`~neural_homeostat.runs.requeued`) whose directory holds a
     checkpoint of this very config continues it, as ``resume=`` would."""
     if not cfg.resume:
         if requeued() and has_checkpoint(run_dir):
@@ -227,7 +230,7 @@ def open_run(cfg: DictConfig, run_dir: Path, overrides: Sequence[str] = ()
         return cfg, None
     if not has_checkpoint(run_dir) and unstarted_run(run_dir):
         return _restart(cfg, run_dir, overrides), None
-    path = ckpt.checkpoint_dir(run_dir) / ckpt.LAST
+    path = last_checkpoint(run_dir)
     state = ckpt.load(path)
     check_own_checkpoint(run_dir, state["config"], path)
     _remove_temporaries(run_dir)
@@ -277,7 +280,7 @@ def check_own_checkpoint(run_dir: Path, stored: dict[str, Any], path: Path) -> N
 
 def _restart(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> DictConfig:
     """The config of a run killed before its first checkpoint (``kill -9`` after its
-    ``config.yaml``: :func:`~neural_homeostat.training.run_dir.unstarted_run`), which
+    ``config.yaml``: :func:`~neural_homeostat.runs.unstarted_run`), which
     ``resume=`` starts again from iteration 0: the stored config, with the files of
     the killed start (but for ``config.yaml``, Hydra's and ``resumed/``) removed."""
     import yaml
@@ -288,7 +291,7 @@ def _restart(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> DictCo
                                    ) from None
     if not isinstance(stored, dict):
         raise ckpt.CheckpointError(f"{run_dir / CONFIG_FILE} holds no config")
-    _remove_all_but(run_dir, (*HYDRA_OWN_FILES, LOCK_FILE, CONFIG_FILE, "resumed"))
+    _remove_all_but(run_dir, (*HYDRA_OWN_FILES, LOCK_FILE, CONFIG_FILE, RESUMED_DIR))
     log.info("%s stopped before its first checkpoint: starting it again from "
              "iteration 0", run_dir)
     return resumed_config(cfg, stored, overrides)
@@ -314,7 +317,7 @@ def _own_checkpoint(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     """The checkpoint in ``run_dir`` of a requeued job's earlier attempt: its config
     must be ``cfg`` (but for :data:`RUNTIME_KEYS`), else RunDirError: the directory
     holds another run, which a new run never writes into."""
-    state = ckpt.load(ckpt.checkpoint_dir(run_dir) / ckpt.LAST)
+    state = ckpt.load(last_checkpoint(run_dir))
     mine = {k: v for k, v in flat(container(cfg)).items()
             if k.split(".")[0] not in RUNTIME_KEYS}
     theirs = {k: v for k, v in flat(state["config"]).items()
@@ -375,19 +378,11 @@ def save(run_dir: Path, progress: Progress, learner: Learner, cfg: DictConfig,
          seeds: dict[str, int], collector=None) -> None:
     """Rewrites ``checkpoints/last.pt`` (and keeps a copy every
     ``checkpoint.interval`` iterations)."""
-    path = ckpt.save(ckpt.checkpoint_dir(run_dir) / ckpt.LAST,
+    path = ckpt.save(last_checkpoint(run_dir),
                      checkpoint_payload(progress, learner, cfg, seeds, collector))
     k, every = progress.iteration, cfg.checkpoint.interval
     if every and k and k % every == 0:
-        # Through a temporary file and a rename, as last.pt: a kill mid-copy leaves
-        # a temporary (removed on resume), never a truncated iter_*.pt.
-        snapshot = path.with_name(f"iter_{k:05d}.pt")
-        tmp = temporary_path(snapshot)
-        try:
-            shutil.copyfile(path, tmp)
-            os.replace(tmp, snapshot)
-        finally:
-            tmp.unlink(missing_ok=True)
+        copy_atomic(path, snapshot(run_dir, k))  # never a truncated iter_*.pt
 
 
 def summary(cfg: DictConfig, task_name: str, progress: Progress,
@@ -420,8 +415,39 @@ def report_line(row: dict[str, Any], progress: Progress, iterations: int) -> str
     return line
 
 
+def finish(cfg: DictConfig, run_dir: Path, progress: Progress,
+           learner: factories.Learner, env_root: int, task: Any,
+           device: torch.device) -> dict[str, Any]:
+    """A run whose checkpoint holds all its iterations: its ``summary.json``; or, when
+    the run was killed after its last checkpoint and before writing that file, the
+    final evaluation again (seeded as it was, from (seed, iteration)) and the summary
+    it gives, the same as the lost one."""
+    path = run_dir / SUMMARY_FILE
+    try:
+        out = json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        log.info("%s has completed all %d iterations but has no %s: evaluating its "
+                 "last checkpoint", run_dir, cfg.iterations, SUMMARY_FILE)
+    else:
+        log.info("%s has completed all %d iterations", run_dir, cfg.iterations)
+        return out
+    eval_env = make_eval_env(cfg, env_root)
+    try:
+        result = test_runs(progress.iteration, cfg, eval_env, learner, env_root, task,
+                           device)
+    finally:
+        eval_env.close(raise_if_closed=False)
+    return write_summary(run_dir, summary(cfg, task.name, progress, result))
+
+
+def write_summary(run_dir: Path, out: dict[str, Any]) -> dict[str, Any]:
+    """Writes ``summary.json`` (atomically); returns ``out``."""
+    write_text_atomic(run_dir / SUMMARY_FILE, json.dumps(out, indent=2))
+    return out
+
+
 __all__ = ["CONFIG_FILE", "Counters", "Progress", "RUNTIME_KEYS", "begin",
-           "check_own_checkpoint",
+           "check_own_checkpoint", "finish",
            "checkpoint_payload", "container", "flat", "given_keys", "open_run",
            "report_line", "restore", "restore_collector", "resumed_config",
-           "run_directory", "save", "summary", "unsaved_start"]
+           "run_directory", "save", "summary", "unsaved_start", "write_summary"]

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import torch
 
-from neural_homeostat.cli import resume_command
-from neural_homeostat.training import checkpoint as ckpt
+from neural_homeostat.runs.directory import resume_command
+from neural_homeostat.runs.layout import last_checkpoint
 
 _DEFAULT_THREADS = torch.get_num_threads()
 """Torch's own choice of intra-op threads, taken before anything changes it."""
@@ -46,7 +46,7 @@ def interrupted(run_dir: Path, iteration: int) -> TrainingInterrupted:
     """The error of a run stopped by Ctrl-C after ``iteration`` iterations."""
     return TrainingInterrupted(
         f"interrupted during iteration {iteration + 1}; the checkpoint of iteration "
-        f"{iteration} is {ckpt.checkpoint_dir(run_dir) / ckpt.LAST}; continue with "
+        f"{iteration} is {last_checkpoint(run_dir)}; continue with "
         f"`{resume_command(run_dir)}`")
 
 

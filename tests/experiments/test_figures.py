@@ -286,7 +286,7 @@ def test_bad_input_exits_2_with_one_error_line_and_writes_nothing(tmp_path, comm
 def _committed_runs() -> int:
     if not REPO_RESULTS.is_dir():
         return 0
-    from neural_homeostat.experiments.runs import read_runs
+    from neural_homeostat.runs.read import read_runs
     return len(read_runs(REPO_RESULTS)[0])
 
 

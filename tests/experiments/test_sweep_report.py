@@ -11,7 +11,7 @@ import yaml
 
 from neural_homeostat.experiments import sweep_report
 from neural_homeostat.experiments.analysis import results
-from neural_homeostat.experiments.runs import find_run_dirs
+from neural_homeostat.runs.read import find_run_dirs
 
 
 def _set_config(run: Path, name: str = "config.yaml", **changes) -> None:

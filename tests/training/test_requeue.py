@@ -16,8 +16,8 @@ import pandas as pd
 import pytest
 
 from neural_homeostat.training import RunDirError, TrainingInterrupted, train
-from neural_homeostat.training import checkpoint as ckpt
-from neural_homeostat.training import run_dir as rd
+from neural_homeostat.runs import checkpoint as ckpt
+from neural_homeostat.runs import lock
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -81,16 +81,16 @@ def test_a_requeued_job_takes_over_the_lock_its_earlier_attempt_left_on_another_
         tmp_path, monkeypatch):
     (tmp_path / ".lock").write_text("12345 other-node slurm=4242\n")
     as_slurm_job(monkeypatch, 1)
-    with rd.locked(tmp_path):
+    with lock.locked(tmp_path):
         assert (tmp_path / ".lock").read_text() == (
-            f"{os.getpid()} {rd.HOST} slurm=4242\n")
+            f"{os.getpid()} {lock.HOST} slurm=4242\n")
 
 
 def test_another_jobs_lock_on_another_node_is_not_taken_over(tmp_path, monkeypatch):
     (tmp_path / ".lock").write_text("12345 other-node slurm=999\n")
     as_slurm_job(monkeypatch, 1)
     with pytest.raises(RunDirError, match="locked by PID 12345 on other-node"):
-        with rd.locked(tmp_path):
+        with lock.locked(tmp_path):
             pass
 
 

@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from neural_homeostat.training import CheckpointError, TrainingInterrupted, loop, train
-from neural_homeostat.training.loggers import MetricsCSV, RunLogger
+from neural_homeostat.runs.metrics import MetricsCSV
+from neural_homeostat.training.loggers import RunLogger
 
 
 class Killed(BaseException):
@@ -29,12 +30,10 @@ def metrics_iterations(run: Path) -> list[int]:
 
 
 @pytest.fixture(scope="module")
-def whole_run(tmp_path_factory):
+def whole_run(tmp_path_factory, compose_config):
     """A tiny run of 3 iterations, uninterrupted: what each repaired run must match."""
-    from tests.training.conftest import _compose
-
     run = tmp_path_factory.mktemp("whole") / "run"
-    train(_compose("iterations=3", "checkpoint.interval=0"), run)
+    train(compose_config("iterations=3", "checkpoint.interval=0"), run)
     return run
 
 

@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 
 from neural_homeostat.training import TrainingInterrupted, loop, train
-from neural_homeostat.training import checkpoint as ckpt
+from neural_homeostat.runs import checkpoint as ckpt
 from neural_homeostat.training import runtime
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from neural_homeostat.training import checkpoint as ckpt
+from neural_homeostat.runs import checkpoint as ckpt
 
 
 def payload() -> dict:

@@ -193,7 +193,7 @@ def test_the_composed_config_survives_cloudpickle_as_slurm_jobs_receive_it(tmp_p
 
     import cloudpickle
 
-    from neural_homeostat.training import compose_config
+    from neural_homeostat.diagnostics.timing import compose_config
     blob = tmp_path / "cfg.pkl"
     blob.write_bytes(cloudpickle.dumps(compose_config("experiment=tiny", "env=thermal")))
     code = ("import pickle, sys; from neural_homeostat.training import task_config; "

@@ -12,8 +12,9 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from neural_homeostat.agents.normalization import RunningObservationNorm
 from neural_homeostat.training import TrainingInterrupted, train
-from neural_homeostat.training import checkpoint as ckpt
-from neural_homeostat.training.policy import read_policy, read_policy_file, write_policy_file
+from neural_homeostat.runs import checkpoint as ckpt
+from neural_homeostat.runs.policy_file import read_policy_file, write_policy_file
+from neural_homeostat.training.policy import read_policy
 
 TIMING = ("train/fps", "train/time_collect_s", "train/time_update_s")
 LEVERS = ("agent.obs_norm=true", "agent.reward_scale=true", "agent.layer_norm=true")

@@ -15,7 +15,7 @@ import torch
 from neural_homeostat.homeostasis.rewards import PAPER_REWARDS
 from neural_homeostat.training import (CheckpointError, ConfigError, TrainingInterrupted,
                                        train)
-from neural_homeostat.training import checkpoint as ckpt
+from neural_homeostat.runs import checkpoint as ckpt
 from neural_homeostat.training import loop
 from neural_homeostat.training.metrics import columns
 
@@ -229,7 +229,10 @@ def test_a_resumed_run_uses_its_own_config(compose_config, tmp_path, monkeypatch
 def rewrite_interrupted_checkpoint(compose_config, run_dir, monkeypatch, interrupt_at,
                                    edit) -> None:
     """Interrupts a 2-iteration run after one iteration, then applies ``edit`` to its
-    checkpoint (the whole payload) and saves it back."""
+    checkpoint (the whole payload) and saves it back, with the ``config.yaml`` such a
+    run would have written beside it."""
+    from omegaconf import OmegaConf
+
     interrupt_at(1)
     with pytest.raises(TrainingInterrupted):
         train(compose_config("iterations=2"), run_dir)
@@ -238,6 +241,7 @@ def rewrite_interrupted_checkpoint(compose_config, run_dir, monkeypatch, interru
     state = ckpt.load(path)
     edit(state)
     ckpt.save(path, {k: v for k, v in state.items() if k != "format"})
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(state["config"])))
 
 
 def test_a_checkpoint_from_before_a_new_key_resumes_with_its_default(

@@ -17,7 +17,7 @@ import pandas as pd
 import pytest
 
 from neural_homeostat.training import loop, train
-from neural_homeostat.training import checkpoint as ckpt
+from neural_homeostat.runs import checkpoint as ckpt
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -150,7 +150,7 @@ def curve_panel(ax, curves: pd.DataFrame, column: str, x: str = "iteration") -> 
 
     Each group has its colour, line style and marker (:data:`REWARD_STYLES`), so that
     curves lying on top of each other stay distinguishable. ``curves`` is
-    :func:`neural_homeostat.experiments.runs.curves`' table; ``x`` is ``iteration``
+    :func:`neural_homeostat.runs.read.curves`' table; ``x`` is ``iteration``
     or ``frames`` (the mean curve sits at the runs' mean frames).
     """
     groups = sorted(curves["group"].astype(str).unique())
@@ -182,7 +182,7 @@ class CurvePanel:
     """One panel of :func:`training_figure`: a column of the curves and its heading."""
 
     column: str
-    """A column of :func:`neural_homeostat.experiments.runs.curves`' table."""
+    """A column of :func:`neural_homeostat.runs.read.curves`' table."""
     title: str
 
     @property

@@ -36,7 +36,7 @@ from typing import Any, Sequence
 import numpy as np
 import pandas as pd
 
-from neural_homeostat.experiments.runs import DEATHS, FRAMES, LENGTH_COLUMNS, Run
+from neural_homeostat.runs.read import DEATHS, FRAMES, LENGTH_COLUMNS, Run
 
 LEARNT_Z = 2.0
 """Standard errors by which the final test length must beat the random policy's."""

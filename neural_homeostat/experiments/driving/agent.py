@@ -31,6 +31,7 @@ from neural_homeostat.envs.factory import make_env, to_env_action
 from neural_homeostat.homeostasis.observation import ObservationLayout
 from neural_homeostat.homeostasis.rewards import RewardConfig
 from neural_homeostat.registry import validate_config
+from neural_homeostat.runs.layout import CHECKPOINTS
 
 EXPLORATION = {"random": ExplorationType.RANDOM, "mean": ExplorationType.DETERMINISTIC,
                "mode": ExplorationType.MODE}
@@ -127,7 +128,7 @@ class Agent:
     def name(self) -> str:
         """A short label: the run directory's name."""
         parent = self.source.parent
-        run = parent.parent if parent.name == "checkpoints" else parent
+        run = parent.parent if parent.name == CHECKPOINTS else parent
         return run.name
 
     @property

@@ -12,7 +12,7 @@ import neural_homeostat as nh
 from neural_homeostat import rollout
 from neural_homeostat.experiments import perturbation
 from neural_homeostat.experiments.driving.agent import AgentError, load_agent, load_agents
-from neural_homeostat.training import checkpoint as ckpt
+from neural_homeostat.runs import checkpoint as ckpt
 
 
 @pytest.mark.parametrize("task, obs_dim, action_dim", [("trp", 69, 8),

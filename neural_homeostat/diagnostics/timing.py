@@ -1,4 +1,4 @@
-"""Time one PPO iteration exactly as ``train.py`` runs it (for ``neural_homeostat.bench``)."""
+"""Time one PPO iteration exactly as ``train.py`` runs it (for ``neural_homeostat.diagnostics.bench``)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ import tempfile
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
+
+from neural_homeostat.runs.layout import METRICS_FILE
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 """The repository's ``conf/`` (an editable install keeps it beside the package)."""
@@ -40,7 +42,7 @@ def time_one_iteration(task: str, frames: int, minibatch_size: int, epochs: int,
         "progress=false", *extra)
     with tempfile.TemporaryDirectory() as run_dir:
         train(cfg, run_dir=run_dir)
-        with open(Path(run_dir) / "metrics.csv") as f:
+        with open(Path(run_dir) / METRICS_FILE) as f:
             row = list(csv.DictReader(f))[-1]
     return {"frames": frames, "minibatch_size": minibatch_size, "epochs": epochs,
             "num_envs": num_envs, "workers": workers,

@@ -5,7 +5,8 @@ resolved config; ``metrics.csv``, one row per iteration (columns:
 :func:`neural_homeostat.training.metrics.columns`); and, once the run has finished,
 ``summary.json`` with the final evaluation's test episodes. A run still going, or one
 that crashed, has no ``summary.json`` and is read up to its last logged iteration.
-:mod:`.sweep_report` and :mod:`.figures` both read runs through this module.
+:mod:`neural_homeostat.experiments.sweep_report` and
+:mod:`neural_homeostat.experiments.figures` both read runs through this module.
 """
 
 from __future__ import annotations
@@ -20,9 +21,11 @@ import numpy as np
 import pandas as pd
 from omegaconf import OmegaConf
 
-METRICS = "metrics.csv"
-SUMMARY = "summary.json"
-CONFIGS = ("config.yaml", ".hydra/config.yaml")
+from neural_homeostat.runs.layout import (CHECKPOINTS, CONFIG_FILE, HYDRA_CONFIG, METRICS_FILE, SUMMARY_FILE,
+                                          checkpoint_dir)
+
+CONFIGS = (CONFIG_FILE, HYDRA_CONFIG)
+"""Where a run's config is: its own, or (runs of old versions) Hydra's copy."""
 FRAMES = "frames"
 """Column of ``metrics.csv``: environment steps collected so far (all environments)."""
 LENGTH_COLUMNS = {"eval": "eval/length_mean", "train": "train/episode_length_mean"}
@@ -69,7 +72,7 @@ class Run:
         if self.complete:
             return "complete"
         if self.finished:
-            return f"all {self.iterations} iterations, no {SUMMARY}"
+            return f"all {self.iterations} iterations, no {SUMMARY_FILE}"
         target = f" of {self.iterations}" if self.iterations else ""
         return f"partial ({self.last_iteration}{target} iterations)"
 
@@ -83,14 +86,14 @@ class Run:
     def summary(self) -> dict[str, Any] | None:
         """``summary.json``, or None when the run has none (or it cannot be read)."""
         try:
-            loaded = json.loads((self.path / SUMMARY).read_text())
+            loaded = json.loads((self.path / SUMMARY_FILE).read_text())
         except (OSError, ValueError):
             return None
         return loaded if isinstance(loaded, dict) else None
 
 
 def _is_run_dir(path: Path) -> bool:
-    return ((path / METRICS).is_file() or (path / "checkpoints").is_dir()
+    return ((path / METRICS_FILE).is_file() or checkpoint_dir(path).is_dir()
             or any((path / c).is_file() for c in CONFIGS))
 
 
@@ -101,16 +104,23 @@ def find_run_dirs(folder: Path) -> list[Path]:
                        key=lambda p: (len(p.parts), str(p))):
         if any(parent in found for parent in path.parents) or path in found:
             continue
-        if path.name in (".hydra", "checkpoints") or not _is_run_dir(path):
+        if path.name in (".hydra", CHECKPOINTS) or not _is_run_dir(path):
             continue
         found.append(path)
     return sorted(found)
 
 
-def _read_config(path: Path) -> dict[str, Any] | None:
+def _read_config(path: Path) -> dict[str, Any] | str | None:
+    """The run's config; None if it has none; why, if it cannot be read."""
     for name in CONFIGS:
         if (path / name).is_file():
-            loaded = OmegaConf.to_container(OmegaConf.load(path / name), resolve=False)
+            try:
+                loaded = OmegaConf.to_container(OmegaConf.load(path / name),
+                                                resolve=False)
+            except Exception as err:  # yaml's and OmegaConf's errors for a damaged file
+                first = str(err).strip().splitlines()[0] if str(err).strip() else ""
+                return (f"{name} cannot be read ({first or type(err).__name__}); "
+                        f"resuming the run writes it again from its checkpoint")
             return loaded if isinstance(loaded, dict) else {}
     return None
 
@@ -135,10 +145,12 @@ def read_run(path: Path) -> Run | str:
     config = _read_config(path)
     if config is None:
         return "no config.yaml or .hydra/config.yaml"
-    if not (path / METRICS).is_file():
+    if isinstance(config, str):
+        return config
+    if not (path / METRICS_FILE).is_file():
         return "no metrics.csv (crashed or stopped before its first iteration)"
     try:
-        metrics = read_metrics(path / METRICS)
+        metrics = read_metrics(path / METRICS_FILE)
     except (ValueError, OSError, csv.Error) as err:
         return f"unreadable metrics.csv ({str(err).splitlines()[0] if str(err) else err})"
     if metrics.empty:
@@ -153,7 +165,7 @@ def read_run(path: Path) -> Run | str:
     episodes = (config.get("eval") or {}).get("episodes")
     return Run(path=path, task=task, reward=reward, seed=seed,
                iterations=int(iterations) if iterations is not None else None,
-               metrics=metrics, complete=(path / SUMMARY).is_file(),
+               metrics=metrics, complete=(path / SUMMARY_FILE).is_file(),
                climate=str(config["env"].get("climate", NO_CLIMATE)),
                eval_episodes=int(episodes) if episodes is not None else None)
 
@@ -202,6 +214,6 @@ def curves(runs: Sequence[Run], group_by_task: bool | None = None) -> pd.DataFra
     return pd.concat(parts, ignore_index=True)[list(CURVE_COLUMNS)]
 
 
-__all__ = ["CONFIGS", "CURVE_COLUMNS", "DEATHS", "FRAMES", "LENGTH_COLUMNS", "METRICS",
-           "NO_CLIMATE", "Run", "SUMMARY", "curves", "find_run_dirs", "read_metrics",
+__all__ = ["CONFIGS", "CURVE_COLUMNS", "DEATHS", "FRAMES", "LENGTH_COLUMNS", "METRICS_FILE",
+           "NO_CLIMATE", "Run", "SUMMARY_FILE", "curves", "find_run_dirs", "read_metrics",
            "read_run", "read_runs"]

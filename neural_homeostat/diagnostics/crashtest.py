@@ -1,8 +1,8 @@
 """Kill -9 a training run at random moments, resume it, and check that it ends exactly
 as an uninterrupted run does.
 
-    python -m neural_homeostat.training.crashtest              # 20 runs, ~5 min on 2 cores
-    python -m neural_homeostat.training.crashtest repeats=3 seed=1 out=/tmp/crash
+    python -m neural_homeostat.diagnostics.crashtest              # 20 runs, ~5 min on 2 cores
+    python -m neural_homeostat.diagnostics.crashtest repeats=3 seed=1 out=/tmp/crash
 
 ``train.py <overrides>`` first runs once without interruption: the reference. Then,
 ``repeats`` times, the same run starts in a directory of its own, is killed with SIGKILL
@@ -39,7 +39,9 @@ from pathlib import Path
 from typing import Callable, Optional
 
 from neural_homeostat.cli import UsageError, parse_args, run_main
-from neural_homeostat.training.run_dir import has_checkpoint, unstarted_run
+from neural_homeostat.runs.directory import has_checkpoint, unstarted_run
+from neural_homeostat.runs.layout import (LOCK_FILE, METRICS_FILE, SUMMARY_FILE,
+                                          checkpoint_dir)
 
 ROOT = Path(__file__).resolve().parents[2]
 TRAIN = ROOT / "train.py"
@@ -200,7 +202,7 @@ def run_attempt(args: list[str], run_dir: Path, log_path: Path, kill: Kill | Non
         time.sleep(kill.poll_s if kill else 0.01)
     seconds = time.monotonic() - start
     output = log_path.read_text(errors="replace")
-    phase = (_phase(output, iterations, (run_dir / "summary.json").is_file())
+    phase = (_phase(output, iterations, (run_dir / SUMMARY_FILE).is_file())
              if killed else "finished")
     return Attempt(killed, phase, seconds, began, ended, "taking over the lock" in output,
                    "but has no summary.json" in output,
@@ -218,12 +220,12 @@ def differences(run_dir: Path, reference: Path) -> list[str]:
     """How a finished run differs from the reference: ``metrics.csv`` without the
     wall-clock columns, ``summary.json``, and files a clean end leaves none of."""
     out = []
-    for name in ("metrics.csv", "summary.json"):
+    for name in (METRICS_FILE, SUMMARY_FILE):
         if not (run_dir / name).is_file():
             out.append(f"no {name}")
     if out:
         return out
-    got, want = _rows(run_dir / "metrics.csv"), _rows(reference / "metrics.csv")
+    got, want = _rows(run_dir / METRICS_FILE), _rows(reference / METRICS_FILE)
     if len(got) != len(want):
         out.append(f"metrics.csv has {len(got)} rows, the reference {len(want)}")
     for g, w in zip(got, want):
@@ -231,11 +233,11 @@ def differences(run_dir: Path, reference: Path) -> list[str]:
         if keys:
             out.append(f"metrics.csv iteration {w['iteration']} differs in "
                        f"{', '.join(keys[:3])}{' ...' if len(keys) > 3 else ''}")
-    if (json.loads((run_dir / "summary.json").read_text())
-            != json.loads((reference / "summary.json").read_text())):
+    if (json.loads((run_dir / SUMMARY_FILE).read_text())
+            != json.loads((reference / SUMMARY_FILE).read_text())):
         out.append("summary.json differs")
-    left = [p.name for folder in (run_dir, run_dir / "checkpoints")
-            for p in folder.glob(".*") if p.name == ".lock" or p.name.endswith(".tmp")]
+    left = [p.name for folder in (run_dir, checkpoint_dir(run_dir))
+            for p in folder.glob(".*") if p.name == LOCK_FILE or p.name.endswith(".tmp")]
     if left:
         out.append(f"left behind: {', '.join(sorted(left))}")
     return out
@@ -308,7 +310,7 @@ def random_plan(rng: random.Random, reference: Reference, kill_chance: float,
 
 def _iterations(overrides: list[str]) -> int:
     """The run's iteration count, as train.py composes it."""
-    from neural_homeostat.training.timing import compose_config
+    from neural_homeostat.diagnostics.timing import compose_config
     return int(compose_config(*overrides).iterations)
 
 

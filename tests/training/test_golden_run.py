@@ -1,7 +1,7 @@
 """A fixed-seed training run repeats the stored one: exactly on a machine of the same
 kind, within a measured tolerance on any other.
 
-``tests/golden/tiny_trp_shaped_seed0_metrics.<CAPABILITY>.csv`` is the ``metrics.csv`` of
+``tests/training/golden/tiny_trp_shaped_seed0_metrics.<CAPABILITY>.csv`` is the ``metrics.csv`` of
 
     python train.py experiment=tiny seed=0 progress=false hydra.run.dir=<dir>
 
@@ -49,7 +49,7 @@ from pathlib import Path
 import pytest
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 GOLDEN_STEM = "tiny_trp_shaped_seed0_metrics"
 TIMING = ("train/fps", "train/time_collect_s", "train/time_update_s")

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import pytest
 
-from neural_homeostat.training import checkpoint as ckpt
-from neural_homeostat.training import crashtest
+from neural_homeostat.runs import checkpoint as ckpt
+from neural_homeostat.diagnostics import crashtest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _env() -> dict[str, str]:
@@ -147,7 +147,7 @@ def test_a_resume_a_launcher_runs_in_another_process_takes_the_lock_there(
         tmp_path, monkeypatch, interrupt_at):
     # train.py must not hold the run's lock itself: joblib's worker takes it.
     from neural_homeostat.training import TrainingInterrupted, train
-    from neural_homeostat.training.timing import compose_config
+    from neural_homeostat.diagnostics.timing import compose_config
 
     interrupt_at(1)
     with pytest.raises(TrainingInterrupted):
@@ -167,7 +167,7 @@ def test_a_resume_a_launcher_runs_in_another_process_takes_the_lock_there(
 def test_the_command_a_ctrl_c_prints_resumes_the_run_when_pasted_into_bash(
         tmp_path, interrupt_at, name):
     from neural_homeostat.training import TrainingInterrupted, train
-    from neural_homeostat.training.timing import compose_config
+    from neural_homeostat.diagnostics.timing import compose_config
 
     run = tmp_path / "multirun" / "2026-12-17" / "16-00-36" / name
     interrupt_at(1)

@@ -1,7 +1,7 @@
 """Where one batched step of the fast collector spends its CPU time, per component.
 
-    python scripts/profile_step.py                       # trp and thermal, 10 envs
-    python scripts/profile_step.py --tasks trp --steps 3000 --json out.json
+    python -m neural_homeostat.diagnostics.profile_step                       # trp and thermal, 10 envs
+    python -m neural_homeostat.diagnostics.profile_step --tasks trp --steps 3000 --json out.json
 
 Builds the collector as training does (the paper's Beta actor, ``shaped`` reward) over a
 batched env with ONE physics thread, so that every component runs in this thread, and

@@ -1,7 +1,7 @@
 """Throughput benchmark: physics, composer, the TorchRL env, the collector, PPO.
 
-    python -m neural_homeostat.bench env=trp
-    python -m neural_homeostat.bench env=thermal seconds=5 out=bench.json
+    python -m neural_homeostat.diagnostics.bench env=trp
+    python -m neural_homeostat.diagnostics.bench env=thermal seconds=5 out=bench.json
 
 Measures, in one run on this machine, in control steps (frames) per second:
   1. R: raw ``mj_step`` of the task's own compiled model, same substeps, one core;
@@ -20,7 +20,7 @@ and the ratios 3/R, C/(R x cores) and C/ceiling. Prints a table and writes JSON.
 
 Where the time of one collector step goes (physics, transition, policy network,
 sampling, writes), in CPU time that a loaded machine inflates little:
-``python scripts/profile_step.py``.
+``python -m neural_homeostat.diagnostics.profile_step``.
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ the bench measures what a paper run would run without restating its numbers."""
 
 @functools.lru_cache(maxsize=1)
 def _paper_protocol():
-    from neural_homeostat.training import compose_config
+    from neural_homeostat.diagnostics.timing import compose_config
     return compose_config("experiment=paper")
 
 
@@ -184,7 +184,7 @@ def bench_torchrl_env(task_name: str, num_envs: int, seconds: float,
 
 def _training_config(cfg: "BenchConfig", *extra: str):
     """The config ``train.py experiment=paper env=...`` would run, with bench overrides."""
-    from neural_homeostat.training import compose_config
+    from neural_homeostat.diagnostics.timing import compose_config
     cfg = with_paper_values(cfg)
     overrides = [f"env={cfg.env}", "experiment=paper", f"seed={cfg.seed}",
                  f"collector.num_envs={cfg.num_envs}", f"collector.workers={cfg.workers}"]
@@ -222,7 +222,7 @@ def bench_collector(cfg: "BenchConfig", *extra: str, frames: int | None = None) 
 
 def bench_iteration(cfg: BenchConfig, workers: int) -> dict[str, float]:
     """One PPO iteration as training runs it: collection seconds and update seconds."""
-    from neural_homeostat.training import time_one_iteration
+    from neural_homeostat.diagnostics.timing import time_one_iteration
     cfg = with_paper_values(cfg)
     return time_one_iteration(task=cfg.env, frames=cfg.iteration_frames,
                               minibatch_size=cfg.minibatch_size, epochs=cfg.epochs,
@@ -390,7 +390,7 @@ def bench_warp(cfg: BenchConfig, num_envs: int) -> dict[str, float]:
         minibatch = frames // max(1, round(frames / cfg.paper_minibatch_size))
         while frames % minibatch:
             minibatch -= 1
-        from neural_homeostat.training import time_one_iteration
+        from neural_homeostat.diagnostics.timing import time_one_iteration
         it_row = time_one_iteration(task=cfg.env, frames=frames, minibatch_size=minibatch,
                                     epochs=cfg.epochs, num_envs=num_envs, workers=0,
                                     seed=cfg.seed,

@@ -1,6 +1,6 @@
 """Run directories: the lock, no new run into another run's files, resume's own
 config, and the files a kill must not damage (in-process; train.py's own cases are in
-``tests/test_resume_cli.py``)."""
+``tests/training/test_resume_cli.py``)."""
 
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ import pytest
 from neural_homeostat.training import (ConfigError, RunDirError, TrainingInterrupted,
                                        train)
 from neural_homeostat.training import config as config_module
-from neural_homeostat.training import run_dir as rd
-from neural_homeostat.training.loggers import MetricsCSV
+from neural_homeostat.runs import directory, files, lock
+from neural_homeostat.runs.metrics import MetricsCSV
 from neural_homeostat.training.run_state import container, resumed_config
 
 FORK = multiprocessing.get_context("fork")  # a second process that needs no imports
@@ -25,9 +25,9 @@ FORK = multiprocessing.get_context("fork")  # a second process that needs no imp
 
 def _try_lock(path, queue) -> None:
     try:
-        rd.RunLock(path).acquire()
+        lock.RunLock(path).acquire()
         queue.put("acquired")
-    except rd.RunDirError as err:
+    except files.RunDirError as err:
         queue.put(f"error: {err}")
 
 
@@ -40,7 +40,7 @@ def lock_from_another_process(path) -> str:
 
 
 def _hold_lock_until_killed(path, queue) -> None:
-    rd.RunLock(path).acquire()
+    lock.RunLock(path).acquire()
     queue.put(os.getpid())
     signal.pause()
 
@@ -58,27 +58,27 @@ def lock_left_by_a_killed_process(path) -> int:
 
 # --------------------------------------------------------------------------- lock
 def test_a_second_process_cannot_take_a_held_lock_and_is_told_the_holders_pid(tmp_path):
-    with rd.locked(tmp_path):
+    with lock.locked(tmp_path):
         answer = lock_from_another_process(tmp_path)
-    assert answer.startswith("error: ") and f"PID {os.getpid()} on {rd.HOST}" in answer
+    assert answer.startswith("error: ") and f"PID {os.getpid()} on {lock.HOST}" in answer
 
 
 def _race_for_lock(path, barrier, queue) -> None:
-    read = rd._read_holder
+    read = lock._read_holder
 
     def slow_read(fd):  # a slow disk: every racer has read before any writes
         holder = read(fd)
         time.sleep(0.5)
         return holder
-    rd._read_holder = slow_read
+    lock._read_holder = slow_read
     barrier.wait()
     try:
-        lock = rd.RunLock(path)
-        lock.acquire()
+        held = lock.RunLock(path)
+        held.acquire()
         queue.put("acquired")
         time.sleep(1.0)  # hold it while the others try
-        lock.release()
-    except rd.RunDirError:
+        held.release()
+    except files.RunDirError:
         queue.put("refused")
 
 
@@ -95,29 +95,29 @@ def test_of_eight_processes_that_race_for_one_lock_exactly_one_gets_it(tmp_path)
 
 
 def test_a_released_lock_can_be_taken_by_another_process(tmp_path):
-    with rd.locked(tmp_path):
+    with lock.locked(tmp_path):
         pass
     assert lock_from_another_process(tmp_path) == "acquired"
 
 
 def test_the_lock_file_names_the_holder_and_is_removed_on_release(tmp_path):
-    with rd.locked(tmp_path):
-        assert (tmp_path / ".lock").read_text() == f"{os.getpid()} {rd.HOST}\n"
+    with lock.locked(tmp_path):
+        assert (tmp_path / ".lock").read_text() == f"{os.getpid()} {lock.HOST}\n"
     assert not (tmp_path / ".lock").exists()
 
 
 @pytest.mark.parametrize("error", [ValueError, KeyboardInterrupt])
 def test_the_lock_is_released_when_the_block_raises(tmp_path, error):
     with pytest.raises(error):
-        with rd.locked(tmp_path):
+        with lock.locked(tmp_path):
             raise error()
     assert not (tmp_path / ".lock").exists()
     assert lock_from_another_process(tmp_path) == "acquired"
 
 
 def test_the_lock_is_reentrant_within_one_process(tmp_path):
-    with rd.locked(tmp_path) as outer:
-        with rd.locked(tmp_path) as inner:
+    with lock.locked(tmp_path) as outer:
+        with lock.locked(tmp_path) as inner:
             assert inner is outer
         assert (tmp_path / ".lock").exists()  # the inner block did not release it
     assert not (tmp_path / ".lock").exists()
@@ -126,8 +126,8 @@ def test_the_lock_is_reentrant_within_one_process(tmp_path):
 def test_a_lock_left_by_a_killed_process_is_taken_over_with_a_warning(tmp_path, caplog):
     pid = lock_left_by_a_killed_process(tmp_path)
     assert (tmp_path / ".lock").read_text().split()[0] == str(pid)
-    with caplog.at_level(logging.WARNING, logger=rd.__name__):
-        with rd.locked(tmp_path):
+    with caplog.at_level(logging.WARNING, logger=lock.__name__):
+        with lock.locked(tmp_path):
             assert (tmp_path / ".lock").read_text().split()[0] == str(os.getpid())
     assert f"taking over the lock of PID {pid}" in caplog.text
 
@@ -135,22 +135,22 @@ def test_a_lock_left_by_a_killed_process_is_taken_over_with_a_warning(tmp_path, 
 def test_a_lock_file_naming_another_host_is_not_taken_over(tmp_path):
     (tmp_path / ".lock").write_text("4242 some-other-host\n")
     with pytest.raises(RunDirError, match="PID 4242 on some-other-host.*remove that file"):
-        rd.RunLock(tmp_path).acquire()
+        lock.RunLock(tmp_path).acquire()
     assert (tmp_path / ".lock").read_text() == "4242 some-other-host\n"
 
 
 def test_a_lock_file_naming_a_live_process_of_this_host_is_not_taken_over(tmp_path):
-    (tmp_path / ".lock").write_text(f"{os.getppid()} {rd.HOST}\n")
+    (tmp_path / ".lock").write_text(f"{os.getppid()} {lock.HOST}\n")
     with pytest.raises(RunDirError, match=f"PID {os.getppid()}"):
-        rd.RunLock(tmp_path).acquire()
+        lock.RunLock(tmp_path).acquire()
 
 
 def test_a_lock_on_a_missing_directory_makes_it_and_removes_it_if_left_empty(tmp_path):
     run = tmp_path / "new" / "run"
-    with rd.locked(run):
+    with lock.locked(run):
         assert run.is_dir()
     assert not (tmp_path / "new").exists()
-    with rd.locked(run):
+    with lock.locked(run):
         (run / "metrics.csv").write_text("kept\n")
     assert (run / "metrics.csv").is_file() and not (run / ".lock").exists()
 
@@ -159,10 +159,10 @@ def test_a_lock_on_a_missing_directory_makes_it_and_removes_it_if_left_empty(tmp
 def test_a_new_run_only_writes_where_nothing_but_hydras_files_are(tmp_path):
     (tmp_path / ".hydra").mkdir()
     (tmp_path / "train.log").write_text("")
-    rd.check_new_run(tmp_path)
+    directory.check_new_run(tmp_path)
     (tmp_path / "config.yaml").write_text("seed: 3\n")
     with pytest.raises(RunDirError, match="already holds config.yaml"):
-        rd.check_new_run(tmp_path)
+        directory.check_new_run(tmp_path)
 
 
 def test_a_new_run_into_another_runs_directory_fails_and_changes_nothing(
@@ -184,7 +184,7 @@ def test_a_failed_start_leaves_no_directory_behind(compose_config, tmp_path):
 
 @pytest.mark.parametrize("resume", [None, "runs/x"])
 def test_hydras_default_directory_gets_a_suffix_when_it_exists(tmp_path, resume):
-    rd._UNUSED.clear()
+    directory._UNUSED.clear()
     taken = tmp_path / "runs" / "2026-01-01" / "10-00-00_trp_shaped"
     if resume:
         resume, taken = str(tmp_path / "runs" / "x"), tmp_path / "runs" / "x" / "resumed" / "t"
@@ -248,7 +248,7 @@ def test_resuming_metrics_csv_drops_a_row_a_kill_cut_short(tmp_path):
 def test_resuming_metrics_csv_rewrites_it_through_a_temporary_file(tmp_path, monkeypatch):
     path = tmp_path / "metrics.csv"
     path.write_text("iteration\n1\n2\n")
-    monkeypatch.setattr(rd.os, "replace", lambda *a: (_ for _ in ()).throw(OSError("kill")))
+    monkeypatch.setattr(files.os, "replace", lambda *a: (_ for _ in ()).throw(OSError("kill")))
     with pytest.raises(OSError):
         MetricsCSV(path, ("iteration",), resume_from=1)
     assert path.read_text() == "iteration\n1\n2\n"  # a kill before the rename loses none
@@ -260,7 +260,7 @@ def test_the_temporary_files_of_a_killed_writer_are_removed_and_no_others(tmp_pa
     kept = [tmp_path / ".hidden.tmp", tmp_path / "notes.tmp"]
     for p in kept:
         p.write_text("mine")
-    assert rd.remove_temporaries(tmp_path) == [stale]
+    assert files.remove_temporaries(tmp_path) == [stale]
     assert not stale.exists() and all(p.exists() for p in kept)
 
 

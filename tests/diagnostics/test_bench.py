@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from neural_homeostat import bench
+from neural_homeostat.diagnostics import bench
 
 
 def test_bench_writes_every_stage_and_the_ratios(tmp_path, capsys):
@@ -43,7 +43,7 @@ def test_the_paper_update_counts_gae_once_and_the_epoch_thirty_times():
 
 
 def test_the_paper_numbers_come_from_the_paper_overlay_unless_given():
-    from neural_homeostat.training import compose_config
+    from neural_homeostat.diagnostics.timing import compose_config
     paper = compose_config("experiment=paper")
     cfg = bench.with_paper_values(bench.BenchConfig(num_envs=3))
     assert cfg.num_envs == 3  # given: kept
@@ -54,7 +54,7 @@ def test_the_paper_numbers_come_from_the_paper_overlay_unless_given():
 
 
 def test_one_iteration_is_split_into_collection_and_update():
-    from neural_homeostat.training.timing import time_one_iteration
+    from neural_homeostat.diagnostics.timing import time_one_iteration
     res = time_one_iteration("trp", frames=64, minibatch_size=32, epochs=1,
                              num_envs=2, workers=0)
     assert res["collect_s"] > 0 and res["update_s"] > 0
@@ -68,7 +68,7 @@ def test_bench_refuses_an_unknown_option():
 
 
 def test_the_gpu_table_has_a_row_per_number_of_environments():
-    from neural_homeostat.bench import format_warp_table
+    from neural_homeostat.diagnostics.bench import format_warp_table
     res = {"env": "trp", "device": "cuda", "gpu": "NVIDIA H100", "rows": [
         {"num_envs": 1024, "raw_steps_per_s": 1.5e5, "env_steps_per_s": 1.2e5,
          "collector_steps_per_s": 1.0e5, "iteration_frames": 299008,
@@ -83,7 +83,7 @@ def test_the_gpu_table_has_a_row_per_number_of_environments():
 
 
 def test_an_unknown_bench_backend_is_one_error_line(capsys):
-    from neural_homeostat import bench
+    from neural_homeostat.diagnostics import bench
     from neural_homeostat.cli import run_main
     assert run_main(bench.main, ["backend=tpu", "out=null"]) == 2
     assert capsys.readouterr().err.strip() == "error: backend must be cpu or warp, got 'tpu'"

@@ -1,6 +1,6 @@
 """Copies what a run directory needs to be committed and carried on in a later session.
 
-    python scripts/snapshot_run.py RUN_DIR DEST_DIR
+    python -m neural_homeostat.runs.snapshot RUN_DIR DEST_DIR
 
 Copies ``config.yaml``, ``metrics.csv`` and ``summary.json``; a run without
 ``summary.json`` (unfinished) also gets ``checkpoints/last.pt`` (about 1 MB), so that
@@ -17,11 +17,15 @@ import sys
 import tempfile
 from pathlib import Path
 
-FILES = ("config.yaml", "metrics.csv", "summary.json")
+from neural_homeostat.runs.layout import (CHECKPOINTS, CONFIG_FILE, LAST_CHECKPOINT,
+                                          METRICS_FILE, SUMMARY_FILE, last_checkpoint)
+
+FILES = (CONFIG_FILE, METRICS_FILE, SUMMARY_FILE)
 
 
 def snapshot(run: Path, dest: Path) -> list[str]:
-    if not (run / "config.yaml").is_file():
+    """Copies ``run`` to ``dest`` (replaced as a whole); the names copied."""
+    if not (run / CONFIG_FILE).is_file():
         raise SystemExit(f"error: {run} holds no run (no config.yaml)")
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", dir=dest.parent))
@@ -30,10 +34,10 @@ def snapshot(run: Path, dest: Path) -> list[str]:
         if (run / name).is_file():
             shutil.copy2(run / name, tmp / name)
             copied.append(name)
-    if not (run / "summary.json").is_file():
-        (tmp / "checkpoints").mkdir()
-        shutil.copy2(run / "checkpoints" / "last.pt", tmp / "checkpoints" / "last.pt")
-        copied.append("checkpoints/last.pt")
+    if not (run / SUMMARY_FILE).is_file():
+        (tmp / CHECKPOINTS).mkdir()
+        shutil.copy2(last_checkpoint(run), last_checkpoint(tmp))
+        copied.append(f"{CHECKPOINTS}/{LAST_CHECKPOINT}")
     if dest.exists():
         shutil.rmtree(dest)
     tmp.rename(dest)
@@ -42,5 +46,5 @@ def snapshot(run: Path, dest: Path) -> list[str]:
 
 if __name__ == "__main__":
     if len(sys.argv) != 3:
-        raise SystemExit("usage: python scripts/snapshot_run.py RUN_DIR DEST_DIR")
+        raise SystemExit("usage: python -m neural_homeostat.runs.snapshot RUN_DIR DEST_DIR")
     print(", ".join(snapshot(Path(sys.argv[1]), Path(sys.argv[2]))))

@@ -9,7 +9,7 @@ import pytest
 import yaml
 from omegaconf import OmegaConf
 
-from neural_homeostat.training import run_dir
+from neural_homeostat.runs import directory as run_dir
 from neural_homeostat.training.config import register_configs
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -24,26 +24,26 @@ import hashlib
 import io
 import os
 import random
-import uuid
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
+from neural_homeostat.runs.files import write_bytes_atomic
+from neural_homeostat.runs.layout import LAST_CHECKPOINT, checkpoint_dir
+
 FORMAT = 2
 """Version of the checkpoint layout (1: the payload itself; 2: checksummed bytes)."""
 
-LAST = "last.pt"
+LAST = LAST_CHECKPOINT
 """File name of the newest checkpoint in ``<run>/checkpoints/``."""
+ACTOR = "actor"
+"""The checkpoint key of the actor's state dict."""
 
 
 class CheckpointError(RuntimeError):
     """A checkpoint that is missing, unreadable or not one of ours."""
-
-
-def checkpoint_dir(run_dir: str | os.PathLike) -> Path:
-    return Path(run_dir) / "checkpoints"
 
 
 def rng_state() -> dict[str, Any]:
@@ -75,23 +75,13 @@ def set_rng_state(state: dict[str, Any]) -> None:
 
 def save(path: str | os.PathLike, payload: dict[str, Any]) -> Path:
     """Writes ``payload`` to ``path`` atomically (a temporary file, then a rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     inner = io.BytesIO()
     torch.save({"format": FORMAT, **payload}, inner)
     data = inner.getvalue()
-    # a name of this writer's own: two processes never write one temporary file
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            torch.save({"format": FORMAT, "sha256": hashlib.sha256(data).hexdigest(),
-                        "data": torch.frombuffer(bytearray(data), dtype=torch.uint8)}, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    outer = io.BytesIO()
+    torch.save({"format": FORMAT, "sha256": hashlib.sha256(data).hexdigest(),
+                "data": torch.frombuffer(bytearray(data), dtype=torch.uint8)}, outer)
+    return write_bytes_atomic(path, outer.getvalue())
 
 
 def _torch_load(source, path: Path, map_location) -> Any:
@@ -138,5 +128,5 @@ def load(path: str | os.PathLike, map_location: str | torch.device = "cpu"
     return payload
 
 
-__all__ = ["CheckpointError", "FORMAT", "LAST", "checkpoint_dir", "load",
+__all__ = ["ACTOR", "CheckpointError", "FORMAT", "LAST", "checkpoint_dir", "load",
            "rng_state", "save", "set_rng_state"]
