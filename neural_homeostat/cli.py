@@ -44,6 +44,7 @@ def check_writable(key: str, path: str | os.PathLike, folder: bool) -> None:
         raise UsageError(f"{key}={path} cannot be written ({err.strerror or err})"
                          ) from None
 
+
 def parse_args(schema: type[T], argv: Sequence[str]) -> T:
     """Parses ``key=value`` arguments into the dataclass ``schema``, checking types,
     and checks up front that its output paths (``out``, ``video``) can be written."""
@@ -75,6 +76,7 @@ def parse_args(schema: type[T], argv: Sequence[str]) -> T:
                 and not (isinstance(default, str) and Path(default).suffix)
             check_writable(key, value, folder)
     return cfg
+
 
 def run_main(main, argv: Sequence[str] | None = None) -> int:
     """Runs ``main(argv)``; bad input ends in ``error: ...`` and exit status 2.

@@ -40,6 +40,7 @@ def _parse_hydra_value(text: str) -> Any:
     override = OverridesParser.create().parse_override(f"key={text}")
     return None if override.is_sweep_override() else override.value()
 
+
 def hydra_value(value: str) -> str:
     """``value`` written as a Hydra override's value that Hydra parses back to exactly
     the string ``value``: special characters (``= , : ( ) [ ] { }``, spaces,
@@ -59,6 +60,7 @@ def hydra_value(value: str) -> str:
             continue
     raise UsageError(f"{value!r} cannot be passed through Hydra's command line")
 
+
 def hydra_unescape(text: str) -> str:
     """What Hydra reads from an override's value ``text`` (quotes and escapes
     removed), as a string; ``text`` itself if it is not a plain value Hydra parses
@@ -74,6 +76,7 @@ def hydra_unescape(text: str) -> str:
 _HYDRA_NOISE = ("Set the environment variable HYDRA_FULL_ERROR", "full_key:",
                 "object_type=", "reference_type=", "To append to your config use",
                 "Available options in", "Traceback (most recent call last)")
+
 
 def summarise_hydra_error(text: str) -> str:
     """One line out of what Hydra prints for a bad command line: its message without
@@ -100,6 +103,7 @@ def summarise_hydra_error(text: str) -> str:
     if options:
         message += " (options: " + ", ".join(options) + ")"
     return message
+
 
 class _HeldStderr(io.TextIOBase):
     """Stands in for ``sys.stderr``: holds what is written until :meth:`release`, then
@@ -141,6 +145,7 @@ def _hydra_dirs(argv: Sequence[str]) -> list[Path]:
         found += [p for p in Path.cwd().glob(pattern) if p.is_dir()]
     return found
 
+
 def remove_fresh_hydra_dirs(argv: Sequence[str]) -> None:
     """Removes the run and sweep directories of a Hydra command line (``argv``) that
     this process made and that hold nothing but Hydra's own files
@@ -148,11 +153,13 @@ def remove_fresh_hydra_dirs(argv: Sequence[str]) -> None:
     for path in _hydra_dirs(argv):
         remove_if_fresh(path)
 
+
 def hydra_job_started() -> None:
     """Called first thing by a ``@hydra.main`` function run under :func:`run_hydra`:
     from here on, errors and output are the job's own and pass through unchanged."""
     if _held is not None:
         _held.release()
+
 
 def run_hydra(main: Callable[[], Any]) -> int:
     """Runs a ``@hydra.main`` entry point; Hydra's own errors (an unknown key, group
@@ -237,6 +244,7 @@ def _override(argv: Sequence[str], key: str) -> str | None:
             return hydra_unescape(value)  # quotes and escapes as Hydra reads them
     return None
 
+
 def claim_command_line(argv: Sequence[str]) -> contextlib.ExitStack:
     """Before Hydra starts (it writes ``.hydra/`` and ``train.log`` into the run
     directory first thing): checks and locks the directories a ``train.py`` command
@@ -281,6 +289,7 @@ def claim_command_line(argv: Sequence[str]) -> contextlib.ExitStack:
         stack.close()
         raise
     return stack
+
 
 def _requeued_into(run_dir: Path, argv: Sequence[str]) -> bool:
     """Whether this is a requeued Slurm job (:func:`requeued`) given its own run

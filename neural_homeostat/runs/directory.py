@@ -25,6 +25,7 @@ from neural_homeostat.runs.layout import (CONFIG_FILE, HYDRA_OWN_FILES, LOCK_FIL
                                           METRICS_FILE, SUMMARY_FILE, last_checkpoint)
 from neural_homeostat.runs.lock import HELD, live_holder, locked
 
+
 def foreign_files(run_dir: str | os.PathLike,
                   allowed: Sequence[str] = (LOCK_FILE,)) -> list[str]:
     """The names in ``run_dir`` other than ``allowed`` (none if it does not exist)."""
@@ -33,13 +34,16 @@ def foreign_files(run_dir: str | os.PathLike,
     except (FileNotFoundError, NotADirectoryError):
         return []
 
+
 def _listing(names: list[str]) -> str:
     shown = ", ".join(names[:4])
     return shown + (f" and {len(names) - 4} more" if len(names) > 4 else "")
 
+
 def has_checkpoint(run_dir: str | os.PathLike) -> bool:
     """Whether ``run_dir`` holds a run's ``checkpoints/last.pt``."""
     return last_checkpoint(run_dir).is_file()
+
 
 def unstarted_run(run_dir: str | os.PathLike) -> bool:
     """Whether ``run_dir`` holds a run killed before its first checkpoint (``kill -9``
@@ -59,6 +63,7 @@ def unstarted_run(run_dir: str | os.PathLike) -> bool:
         return False
     return not any(line.strip() for line in rows)
 
+
 def check_new_run(run_dir: str | os.PathLike) -> None:
     """Before a new run writes in ``run_dir``: it may hold only Hydra's own files of
     this call and the lock. Raises :class:`RunDirError` naming what else is there."""
@@ -66,6 +71,7 @@ def check_new_run(run_dir: str | os.PathLike) -> None:
     if others:
         raise RunDirError(taken_message(f"the run directory {run_dir}", Path(run_dir),
                                          others, resuming=False))
+
 
 def taken_message(what: str, path: Path, names: list[str], resuming: bool) -> str:
     held = f"{what} already holds {_listing(names)}"
@@ -80,6 +86,7 @@ def taken_message(what: str, path: Path, names: list[str], resuming: bool) -> st
                 f"with {shlex.quote(f'resume={path}')}, or choose another directory")
     return (f"{held}; a new run needs a new or empty directory (remove it, or choose "
             f"another)")
+
 
 def check_unused(key: str, path: Path, resuming: bool) -> None:
     """``key=path`` of the command line names a directory that is absent or empty;
@@ -102,6 +109,7 @@ START_UP_FILES = (*HYDRA_OWN_FILES, LOCK_FILE)
 """All that a start killed (``kill -9``) in its start-up leaves, before its
 ``config.yaml``: a new run may start in such a directory (Hydra writes its files
 again), so that no kill leaves a directory neither a new run nor ``resume=`` takes."""
+
 
 @contextlib.contextmanager
 def new_directory(key: str, path: Path, resuming: bool) -> Iterator[None]:

@@ -25,6 +25,7 @@ from neural_homeostat.runs.layout import HYDRA_OWN_FILES
 class RunDirError(RuntimeError):
     """A directory this run may not write in: another run's files, or a run in it."""
 
+
 def fs_error(what: str, path: Path, err: OSError) -> RunDirError:
     """A file-system failure as one sentence naming the path and the cause."""
     causes = {errno.EROFS: "the file system is read-only",
@@ -37,6 +38,7 @@ def fs_error(what: str, path: Path, err: OSError) -> RunDirError:
               errno.EEXIST: "a file of that name is in the way"}
     cause = causes.get(err.errno, err.strerror or str(err))
     return RunDirError(f"cannot {what} {path}: {cause}")
+
 
 def make_dirs(path: Path, what: str = "make the run directory") -> Path | None:
     """Makes ``path`` and its missing parents; the top-most folder it made, or None.
@@ -54,6 +56,7 @@ def make_dirs(path: Path, what: str = "make the run directory") -> Path | None:
         raise fs_error(what, path, err) from None
     return missing[-1] if missing else None
 
+
 def remove_empty(path: Path, made: Path | None) -> None:
     """Removes ``path`` and its parents up to ``made`` while they are empty."""
     if made is None:
@@ -66,30 +69,30 @@ def remove_empty(path: Path, made: Path | None) -> None:
         if folder == made:
             return
 
+
 def temporary_path(path: Path) -> Path:
     """A temporary name beside ``path`` of this writer's own (see
     :func:`remove_temporaries`)."""
     return path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
 
+
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     """Writes ``text`` to ``path`` through a temporary file and a rename."""
-    path = Path(path)
-    tmp = temporary_path(path)
-    try:
-        with open(tmp, "w", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    _write_atomic(Path(path), text.encode())
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
     """Writes ``data`` to ``path`` (its folder made if missing) through a temporary
-    file, ``fsync`` and a rename."""
+    file and a rename."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _write_atomic(path, data)
+    return path
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    """``data`` to a temporary file of this writer's own, ``fsync``, then renamed to
+    ``path``: a kill leaves the old file or the new one, never half of one."""
     tmp = temporary_path(path)
     try:
         with open(tmp, "wb") as f:
@@ -99,7 +102,6 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
-    return path
 
 
 def copy_atomic(source: str | os.PathLike, path: str | os.PathLike) -> None:

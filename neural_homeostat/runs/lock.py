@@ -35,6 +35,7 @@ def slurm_job() -> str | None:
     None outside Slurm."""
     return os.environ.get("SLURM_JOB_ID") or None
 
+
 def requeued() -> bool:
     """Whether this process is a Slurm job run again after a requeue (a preemption, a
     timeout under submitit, ``scontrol requeue``): ``SLURM_RESTART_COUNT`` >= 1.
@@ -44,6 +45,7 @@ def requeued() -> bool:
             os.environ.get("SLURM_RESTART_COUNT", "0")) > 0
     except ValueError:
         return False
+
 
 @dataclasses.dataclass(frozen=True)
 class Holder:
@@ -73,6 +75,7 @@ class Holder:
             return False
         return False
 
+
 def _read_holder(fd: int) -> Holder | None:
     os.lseek(fd, 0, os.SEEK_SET)
     words = os.read(fd, 512).decode("utf-8", "replace").split()
@@ -82,11 +85,13 @@ def _read_holder(fd: int) -> Holder | None:
     except (IndexError, ValueError):
         return None
 
+
 def _same_file(fd: int, path: Path) -> bool:
     try:
         return os.path.samestat(os.fstat(fd), os.stat(path))
     except FileNotFoundError:
         return False
+
 
 class RunLock:
     """The exclusive lock on a run directory, ``<run_dir>/.lock`` (see the module).
@@ -178,6 +183,7 @@ def locked(run_dir: str | os.PathLike) -> Iterator[RunLock]:
     finally:
         del HELD[key]
         lock.release()
+
 
 def live_holder(run_dir: Path) -> Holder | str | None:
     """Who holds ``run_dir``'s lock now, without taking it (None: nobody)."""

@@ -34,6 +34,7 @@ def _format(value: Any) -> str:
         return "nan" if math.isnan(value) else repr(value)
     return str(value)
 
+
 class MetricsCSV:
     """``metrics.csv``: one row per iteration, the same columns in every row.
 
@@ -137,6 +138,7 @@ class MetricsCSV:
     def close(self) -> None:
         self._file.close()
 
+
 def _csv_text(columns: Sequence[str], rows: Sequence[Mapping[str, str]]) -> str:
     out = io.StringIO()
     writer = csv.DictWriter(out, fieldnames=columns)
@@ -144,10 +146,12 @@ def _csv_text(columns: Sequence[str], rows: Sequence[Mapping[str, str]]) -> str:
     writer.writerows(rows)
     return out.getvalue()
 
+
 def span(iterations: Sequence[int]) -> str:
     """``3``, or ``3-7`` for the first and last of several."""
     return (str(iterations[0]) if len(iterations) == 1
             else f"{min(iterations)}-{max(iterations)}")
+
 
 def _scalar_files(torchrl_dir: str | os.PathLike | None) -> dict[str, Path]:
     """TorchRL's CSV log: metric name (``train/lr``) -> its file of ``step,value``."""
@@ -156,6 +160,7 @@ def _scalar_files(torchrl_dir: str | os.PathLike | None) -> dict[str, Path]:
     scalars = Path(torchrl_dir) / "scalars"
     return {str(f.relative_to(scalars).with_suffix("")): f
             for f in sorted(scalars.rglob("*.csv"))}
+
 
 def _read_scalars(path: Path) -> dict[int, str]:
     """step -> value of one of TorchRL's scalar files (whole lines only)."""
@@ -166,6 +171,7 @@ def _read_scalars(path: Path) -> dict[int, str]:
         if line.endswith("\n") and step.isdigit() and value:
             out[int(step)] = value
     return out
+
 
 def _rows_from_torchrl(torchrl_dir, columns: Sequence[str], iterations: Sequence[int],
                        frames_per_iteration: int | None) -> dict[int, dict[str, str]]:
@@ -183,12 +189,14 @@ def _rows_from_torchrl(torchrl_dir, columns: Sequence[str], iterations: Sequence
     return {k: {c: values.get(c, {}).get(k, "nan") for c in columns}
             for k in iterations if k in values["train/lr"]}
 
+
 def logged_through(run_dir: str | os.PathLike) -> int | None:
     """The last iteration TorchRL's CSV log of the run holds (its ``train/lr``), or None
     when it holds none."""
     path = _scalar_files(Path(run_dir) / TORCHRL_DIR).get("train/lr")
     steps = _read_scalars(path) if path is not None else {}
     return max(steps) if steps else None
+
 
 def trim_torchrl_log(run_dir: str | os.PathLike, resume_from: int) -> None:
     """Drops from TorchRL's CSV log the steps after ``resume_from`` (iterations a run of

@@ -35,6 +35,7 @@ def write_policy_file(state: Mapping[str, Any], path: str | os.PathLike,
     torch.save(payload, data)
     return write_bytes_atomic(path, data.getvalue())
 
+
 def read_policy_file(path: str | os.PathLike) -> Optional[dict[str, Any]]:
     """The payload of a policy file, or None if ``path`` is not one (a checkpoint).
 
