@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from neural_homeostat.homeostasis.xp import array_namespace, asarray
+from neural_homeostat.homeostasis.xp import array_namespace, asarray, constant
 
 
 def lattice_points(extent: float, spacing: float) -> np.ndarray:
@@ -168,7 +168,7 @@ def range_sensor(walker_xy: np.ndarray, yaw: np.ndarray, food_xy: np.ndarray,
     batch, n_food = dist.shape
     if n_food == 0:
         return xp.zeros((batch, n_kinds * n_bins), dtype=xp.float32)
-    kind = asarray(xp, food_kind, dtype=xp.int64, like=walker_xy)
+    kind = constant(xp, food_kind, dtype=xp.int64, like=walker_xy)
     flat = kind[None, :] * n_bins + bins  # (B, n_food): each ball's bin
     # A bin reads its nearest ball's value (the largest); the values are >= 0, so an
     # empty bin reads 0. (The maximum picks a value, so both spellings agree exactly.)
@@ -176,6 +176,6 @@ def range_sensor(walker_xy: np.ndarray, yaw: np.ndarray, food_xy: np.ndarray,
         out = np.zeros((batch, n_kinds * n_bins))
         np.maximum.at(out, (np.arange(batch)[:, None], flat), value)
         return out.astype(np.float32)
-    slots = asarray(xp, np.arange(n_kinds * n_bins), like=walker_xy)
+    slots = xp.arange(n_kinds * n_bins, device=walker_xy.device)  # made on the device
     out = xp.max(xp.where(flat[:, :, None] == slots, value[:, :, None], 0.0), axis=1)
     return xp.astype(out, xp.float32)

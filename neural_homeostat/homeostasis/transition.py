@@ -25,7 +25,7 @@ import numpy as np
 from neural_homeostat.homeostasis import foraging
 from neural_homeostat.homeostasis.bodies import Body, State
 from neural_homeostat.homeostasis.rewards import RewardConfig, total_reward
-from neural_homeostat.homeostasis.xp import array_namespace, asarray
+from neural_homeostat.homeostasis.xp import array_namespace, constant
 
 Respawn = Callable[[Any, Any, Any], Any]
 """``respawn(food_xy, eaten, walker_xy) -> food_xy``: moves the eaten balls
@@ -113,7 +113,7 @@ def homeostatic_step(world: World, body: Body, state: Mapping[str, Any], food_xy
     x_prev = body.interoception(state)
     eaten = foraging.eaten_mask(physics.walker_xy, food_xy, world.eat_radius)
     eaten &= ~physics.diverged[:, None]  # eaten_mask's own array
-    onehot = asarray(xp, world.kind_onehot, like=food_xy)
+    onehot = constant(xp, world.kind_onehot, like=food_xy)
     per_kind = (eaten[:, :, None] & onehot[None]).sum(axis=1)
     new_state = body.step(state, action, per_kind)
     if respawn is not None:

@@ -42,13 +42,16 @@ class _TorchNamespace:
         return x.to(dtype)
 
     def where(self, condition, a, b):
-        """``torch.where`` with Python numbers taken as float64 (numpy's promotion)."""
+        """``torch.where`` with Python numbers taken as float64 (numpy's promotion).
+
+        The numbers become 0-d tensors filled on the device (``torch.full``), not
+        copied from the host, which on a GPU would wait for the device."""
         t = self._torch
         like = condition
         if not t.is_tensor(a):
-            a = t.as_tensor(a, dtype=t.float64, device=like.device)
+            a = t.full((), a, dtype=t.float64, device=like.device)
         if not t.is_tensor(b):
-            b = t.as_tensor(b, dtype=t.float64, device=like.device)
+            b = t.full((), b, dtype=t.float64, device=like.device)
         return t.where(condition, a, b)
 
     def max(self, x, axis):
@@ -81,4 +84,27 @@ def asarray(xp: Any, x: Any, dtype: Any = None, like: Any = None) -> Any:
     return xp.asarray(x, dtype=dtype, like=like)
 
 
-__all__ = ["array_namespace", "asarray", "is_tensor"]
+_CONSTANTS: dict = {}
+"""constant()'s device copies: key -> (the numpy array, a copy of its values, tensor)."""
+
+
+def constant(xp: Any, x: np.ndarray, dtype: Any = None, like: Any = None) -> Any:
+    """:func:`asarray` of a numpy array that a step reads again and again (a task's
+    food kinds): for torch, copied to ``like``'s device once and reused while the
+    array holds the same values, so that a step on a GPU does not copy it from the
+    host (a copy that waits for the device) every time."""
+    if xp is np or not isinstance(x, np.ndarray):
+        return asarray(xp, x, dtype=dtype, like=like)
+    device = like.device if like is not None else None
+    key = (id(x), str(dtype), str(device))
+    hit = _CONSTANTS.get(key)
+    if hit is not None and hit[0] is x and np.array_equal(hit[1], x):
+        return hit[2]
+    tensor = xp.asarray(x, dtype=dtype, like=like)
+    if len(_CONSTANTS) >= 256:  # arrays of worlds long gone: start afresh
+        _CONSTANTS.clear()
+    _CONSTANTS[key] = (x, np.array(x, copy=True), tensor)
+    return tensor
+
+
+__all__ = ["array_namespace", "asarray", "constant", "is_tensor"]
