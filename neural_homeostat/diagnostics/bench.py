@@ -362,9 +362,7 @@ def bench_warp(cfg: BenchConfig, num_envs: int) -> dict[str, float]:
     start = time.perf_counter()
     for _ in range(steps):
         out = env.step_arrays(action.uniform_(-1.0, 1.0))
-        done = out["done"][:, 0]
-        if bool(done.any()):
-            env.reset_slots(done)
+        env.reset_slots(out["done"][:, 0])  # masked, on the device: no host read
     _sync(dev)
     row["env_steps_per_s"] = num_envs * steps / (time.perf_counter() - start)
     del env

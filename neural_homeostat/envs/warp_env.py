@@ -13,6 +13,10 @@ the device. Per control step it
    eaten food drawn on the device (:mod:`neural_homeostat.homeostasis.placement`);
 3. builds the observation (proprioception, the range sensor, interoception).
 
+Nothing in a step or a reset reads the device back to the host (no ``if`` on a
+tensor, no ``.item()``), which on a GPU would wait for the device every step; the
+collector checks the actions once per batch (:meth:`deferred_checks`).
+
 Environments that are done are reset on the device by :meth:`reset_slots`, drawing
 their initial state from the composer task's distributions: qpos + U(-noise, noise),
 qvel + noise * N(0, 1), the body's initial state, and food on free lattice points at
@@ -23,7 +27,8 @@ streams: the same distributions, other samples.
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Optional
+import contextlib
+from typing import Any, Iterator, Mapping, Optional
 
 import torch
 
@@ -151,6 +156,26 @@ class WarpHomeostatEnv:
         """Nothing to release beyond what garbage collection frees."""
         del raise_if_closed
 
+    @contextlib.contextmanager
+    def deferred_checks(self) -> Iterator[None]:
+        """Steps inside read nothing back to the host (which on a GPU would wait for
+        the device every step): an action holding NaN or an infinity is remembered on
+        the device, its rows stepped as physics errors, and the ``nonfinite_actions``
+        mode applied once, on leaving (ValueError for "raise", the warning for
+        "physics_error"; see :class:`~neural_homeostat.homeostasis.actions.ActionGate`).
+        The collector wraps each batch in it."""
+        gate = self._gate
+        gate.discard()
+        gate.deferred = True
+        try:
+            yield
+        except BaseException:
+            gate.discard()
+            raise
+        finally:
+            gate.deferred = False
+        gate.check()
+
     def _uniform(self, *shape: int) -> torch.Tensor:
         return torch.rand(shape, generator=self._generator, device=self.device,
                           dtype=FLOAT)
@@ -158,7 +183,11 @@ class WarpHomeostatEnv:
     # ------------------------------------------------------------------ resets
     def reset_slots(self, mask: Any = None) -> None:
         """Starts the environments where ``mask`` holds (all for None) afresh, on the
-        device: pose noise, body state and food, from the env's generator."""
+        device: pose noise, body state and food, from the env's generator.
+
+        The same kernels and the same draws (for every environment) run whatever
+        ``mask`` holds, and nothing is read back to the host, so the collector calls
+        it after every step with the step's ``done``."""
         n, cfg = self.num_envs, self._cfg
         if mask is None:
             mask = torch.ones(n, dtype=torch.bool, device=self.device)

@@ -128,10 +128,9 @@ class WarpPhysics:
         """Generalised velocities, (num_envs, nv)."""
         self.ctrl = wp.to_torch(d.ctrl)
         """Actuator controls, (num_envs, nu): write the action here before :meth:`step`."""
-        self.xpos = wp.to_torch(d.xpos)
-        """Body positions in the world frame, (num_envs, nbody, 3), in metres."""
-        self.xmat = wp.to_torch(d.xmat)
-        """Body orientations, (num_envs, nbody, 3, 3) row-major rotation matrices."""
+        self._xpos = wp.to_torch(d.xpos)
+        self._xmat = wp.to_torch(d.xmat)
+        self._stale = False  # a reset moved worlds since the kinematics were computed
         self._warmstart = wp.to_torch(d.qacc_warmstart)
         self._time = wp.to_torch(d.time)
         self._reset_mask = wp.zeros(self.num_envs, dtype=bool, device=self.device)
@@ -154,8 +153,26 @@ class WarpPhysics:
                 self._substeps()
         self._graph = capture.graph
 
+    @property
+    def xpos(self) -> torch.Tensor:
+        """Body positions in the world frame, (num_envs, nbody, 3), in metres (of the
+        present poses after a reset, which recomputes them here when read)."""
+        self._fresh_kinematics()
+        return self._xpos
+
+    @property
+    def xmat(self) -> torch.Tensor:
+        """Body orientations, (num_envs, nbody, 3, 3) row-major rotation matrices."""
+        self._fresh_kinematics()
+        return self._xmat
+
+    def _fresh_kinematics(self) -> None:
+        if self._stale:
+            self.forward()
+
     def step(self) -> None:
         """Advances every world by one control step with the controls in :attr:`ctrl`."""
+        self._stale = False  # the step's own forward pass starts from the new poses
         wp = self._wp
         if self._graph is not None:
             wp.capture_launch(self._graph)
@@ -167,23 +184,27 @@ class WarpPhysics:
         """Recomputes positions-dependent quantities (xpos, xmat, ...) of every world."""
         with self._wp.ScopedDevice(self.device):
             self._mjw.forward(self.model, self.data)
+        self._stale = False
 
     # ------------------------------------------------------------------ state
     def reset_worlds(self, mask: torch.Tensor, qpos: torch.Tensor,
                      qvel: torch.Tensor) -> None:
         """Starts the worlds where ``mask`` holds afresh at ``qpos``/``qvel`` (rows of
-        those worlds are read), with zero time, controls and solver warm start; then
-        recomputes the kinematics so that :attr:`xpos` shows the new poses."""
+        those worlds are read), with zero time, controls and solver warm start.
+
+        The same kernels run whatever the mask holds (an empty one included), and
+        nothing is read back to the host, so the env may call this every step. The
+        kinematics (:attr:`xpos`, :attr:`xmat`) are recomputed when next read; the
+        next :meth:`step` computes its own from the new poses (MuJoCo's step starts
+        with a forward pass), so it does not need them."""
         mask = mask.to(device=self.torch_device, dtype=torch.bool)
-        if not bool(mask.any()):
-            return
         self._reset_mask_t.copy_(mask)
         with self._wp.ScopedDevice(self.device):
             self._mjw.reset_data(self.model, self.data, self._reset_mask)
         rows = mask[:, None]
         self.qpos.copy_(torch.where(rows, qpos.to(self.qpos), self.qpos))
         self.qvel.copy_(torch.where(rows, qvel.to(self.qvel), self.qvel))
-        self.forward()
+        self._stale = True
 
     def set_state(self, qpos: torch.Tensor | np.ndarray,
                   qvel: torch.Tensor | np.ndarray) -> None:

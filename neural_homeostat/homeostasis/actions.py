@@ -65,6 +65,20 @@ def describe_nonfinite(action: Any) -> str:
     return "; ".join(parts)
 
 
+def nonfinite_error(action: Any) -> ValueError:
+    """The error of an action holding NaN or an infinity, naming where it does."""
+    return ValueError(
+        f"the action holds NaN or infinite values ({describe_nonfinite(action)}); a "
+        "policy that diverged? (nonfinite_actions='physics_error' ends such a step as "
+        "a physics error instead)")
+
+
+def _check_shape(action: Any, shape: tuple[int, ...]) -> None:
+    if tuple(action.shape) != tuple(shape):
+        raise ValueError(f"action must have shape {tuple(shape)}, "
+                         f"got {tuple(action.shape)}")
+
+
 def prepare_action(action: Any, shape: tuple[int, ...], nonfinite: str = "raise"
                    ) -> tuple[Any, Any]:
     """The action an environment steps with, and where it was not finite.
@@ -83,18 +97,12 @@ def prepare_action(action: Any, shape: tuple[int, ...], nonfinite: str = "raise"
       ValueError: the action's shape is not ``shape``; or, in the ``"raise"`` mode,
         it holds NaN or an infinity.
     """
-    if tuple(action.shape) != tuple(shape):
-        raise ValueError(f"action must have shape {tuple(shape)}, "
-                         f"got {tuple(action.shape)}")
+    _check_shape(action, shape)
     xp = array_namespace(action)
     bad = ~xp.isfinite(action).all(axis=-1)
     if bool(bad.any()):
         if nonfinite == "raise":
-            where = describe_nonfinite(action)
-            raise ValueError(
-                f"the action holds NaN or infinite values ({where}); a policy that "
-                "diverged? (nonfinite_actions='physics_error' ends such a step as a "
-                "physics error instead)")
+            raise nonfinite_error(action)
         check_nonfinite_mode(nonfinite)
         action = xp.where(bad[..., None], 0.0, action)
     return xp.clip(action, ACTION_LOW, ACTION_HIGH), bad
@@ -108,12 +116,22 @@ class ActionGate:
 
     The composer task, the batched env and the GPU env each hold one, so what an
     action may be and what a non-finite one does are said here alone.
+
+    Deferred (:attr:`deferred` True, torch tensors only): a call reads nothing back
+    to the host, which on a GPU would wait for the device at every step. Every row
+    holding NaN or an infinity gets zeros and is returned in ``bad`` (in both modes);
+    the gate remembers on the device that such an action came, and the first one, and
+    :meth:`check`, called once per batch, raises the ValueError of the ``"raise"``
+    mode, or logs the ``"physics_error"`` mode's warning, naming that action's values.
     """
 
     def __init__(self, shape: tuple[int, ...], nonfinite: str = "raise") -> None:
         self.shape = tuple(int(n) for n in shape)
         self.nonfinite = nonfinite
         self._warned = False
+        self.deferred = False
+        self._pending: Any = None  # a non-finite action came since check() (0-d bool)
+        self._first: Any = None  # the first one
 
     @property
     def nonfinite(self) -> str:
@@ -127,14 +145,52 @@ class ActionGate:
     def __call__(self, action: Any) -> tuple[Any, Any]:
         """``(action, bad)`` of :func:`prepare_action` (``action`` as the env has it:
         float64, numpy or torch); raises as it does."""
+        if self.deferred and is_tensor(action):
+            return self._deferred(action)
         prepared, bad = prepare_action(action, self.shape, self._nonfinite)
         if not self._warned and bool(bad.any()):
-            self._warned = True
-            log.warning("actions held NaN or infinite values (%s): those steps end "
-                        "their episodes as physics errors (logged once per "
-                        "environment)", describe_nonfinite(action))
+            self._warn(action)
         return prepared, bad
+
+    def _warn(self, action: Any) -> None:
+        self._warned = True
+        log.warning("actions held NaN or infinite values (%s): those steps end "
+                    "their episodes as physics errors (logged once per "
+                    "environment)", describe_nonfinite(action))
+
+    def _deferred(self, action: Any) -> tuple[Any, Any]:
+        """The deferred call: the same kernels whatever the values, no host read."""
+        _check_shape(action, self.shape)
+        xp = array_namespace(action)
+        bad = ~xp.isfinite(action).all(axis=-1)
+        seen = bad.any()
+        if self._pending is None:
+            self._pending = xp.zeros_like(seen)
+            self._first = xp.zeros_like(action)
+        self._first = xp.where(seen & ~self._pending, action, self._first)
+        self._pending = self._pending | seen
+        prepared = xp.where(bad[..., None], xp.zeros_like(action), action)
+        return xp.clip(prepared, ACTION_LOW, ACTION_HIGH), bad
+
+    def check(self) -> None:
+        """After deferred calls: one read of the device. Raises the ``"raise"``
+        mode's ValueError, or logs the ``"physics_error"`` mode's warning (once per
+        gate), if an action since the last check held NaN or an infinity, naming the
+        first such action's environments and elements."""
+        pending, first = self._pending, self._first
+        self.discard()
+        if pending is None or not bool(pending):
+            return
+        if self._nonfinite == "raise":
+            raise nonfinite_error(first)
+        if not self._warned:
+            self._warn(first)
+
+    def discard(self) -> None:
+        """Forgets what deferred calls saw since the last :meth:`check`."""
+        self._pending = self._first = None
 
 
 __all__ = ["ACTION_HIGH", "ACTION_LOW", "ActionGate", "NONFINITE_ACTIONS",
-           "check_nonfinite_mode", "describe_nonfinite", "prepare_action"]
+           "check_nonfinite_mode", "describe_nonfinite", "nonfinite_error",
+           "prepare_action"]

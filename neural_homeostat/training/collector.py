@@ -29,6 +29,7 @@ hence their rounding, and the random stream, so it is not offered; README's
 
 from __future__ import annotations
 
+import contextlib
 from typing import Iterator
 
 import numpy as np
@@ -153,8 +154,13 @@ class BatchCollector:
         # numpy row write costs a fraction of a torch indexed copy).
         self._numpy_writes = (not self._on_device and self.storing_device.type == "cpu"
                               and self.policy_device.type == "cpu")
-        self._next_traj = 0
-        self._traj_ids = torch.zeros(n, dtype=torch.int64)
+        # An env on a device keeps the trajectory ids and their counter there (a
+        # 0-d tensor), so that the loop never reads the device back to the host.
+        self._ids_device = (torch.device(self._base.device) if self._on_device
+                            else torch.device("cpu"))
+        self._next_traj = (torch.zeros((), dtype=torch.int64, device=self._ids_device)
+                           if self._on_device else 0)
+        self._traj_ids = torch.zeros(n, dtype=torch.int64, device=self._ids_device)
         self._root: dict[str, np.ndarray] = {}
         self.reset()
 
@@ -171,15 +177,18 @@ class BatchCollector:
 
     def env_state(self) -> dict:
         """The environments' state and the trajectory ids (for an exact resume)."""
-        return {"env": self._base.env_state(), "traj_ids": self._traj_ids.clone(),
-                "next_traj": self._next_traj}
+        return {"env": self._base.env_state(), "traj_ids": self._traj_ids.cpu().clone(),
+                "next_traj": int(self._next_traj)}
 
     def load_env_state(self, state: dict) -> None:
         """Continues from :meth:`env_state`: the next batch is the one the saved
         collector would have collected next (for the same policy and torch state)."""
         self._base.load_env_state(state["env"])
-        self._traj_ids = state["traj_ids"].clone()
+        self._traj_ids = state["traj_ids"].to(self._ids_device, copy=True)
         self._next_traj = int(state["next_traj"])
+        if self._on_device:
+            self._next_traj = torch.tensor(self._next_traj, dtype=torch.int64,
+                                           device=self._ids_device)
         self._root = self._base.observation_arrays()
 
     def update_policy_weights_(self, *args, **kwargs) -> None:
@@ -194,7 +203,10 @@ class BatchCollector:
             yield self.next()
 
     def _new_traj_ids(self, count: int) -> torch.Tensor:
-        ids = torch.arange(self._next_traj, self._next_traj + count)
+        if self._on_device:
+            ids = self._next_traj + torch.arange(count, device=self._ids_device)
+        else:
+            ids = torch.arange(self._next_traj, self._next_traj + count)
         self._next_traj += count
         return ids
 
@@ -260,8 +272,13 @@ class BatchCollector:
         # Inference mode skips autograd's bookkeeping per operation (the same kernels,
         # so the same values). Not for an env that keeps tensors of its own: those it
         # made here could not be updated in place outside inference mode.
+        # An env on a device checks the batch's actions once, at its end (a check
+        # per step would wait for the device at every step).
+        checks = (getattr(self._base, "deferred_checks", None) if self._on_device
+                  else None)
         with torch.no_grad() if self._on_device else torch.inference_mode():
-            self._collect(root_buf, next_buf)
+            with checks() if checks is not None else contextlib.nullcontext():
+                self._collect(root_buf, next_buf)
         traj = root_buf.pop("traj_ids")
         batch = TensorDict(root_buf, batch_size=[self.num_envs, self.steps_per_batch],
                            device=None)
@@ -300,9 +317,23 @@ class BatchCollector:
         """Resets the environments that are done; the next step's root observation
         (torchrl's step_and_maybe_reset, and its new trajectory ids in env order)."""
         done = out["done"][:, 0]
+        if self._on_device:
+            return self._after_step_on_device(done)
         if not done.any():
             return out
         self._base.reset_slots(done)
         self._traj_ids[torch.as_tensor(done, device=self._traj_ids.device)] = (
             self._new_traj_ids(int(done.sum())))
+        return self._base.observation_arrays()
+
+    def _after_step_on_device(self, done: torch.Tensor) -> dict:
+        """:meth:`_after_step` without reading the device: every step resets the
+        environments where ``done`` holds (a masked reset, none when none is done)
+        and gives the i-th of them in env order the id ``next + i`` (a cumulative
+        sum), as the host path does."""
+        self._base.reset_slots(done)
+        count = torch.cumsum(done.to(self._ids_device), 0)
+        self._traj_ids = torch.where(done.to(self._ids_device),
+                                     self._next_traj + count - 1, self._traj_ids)
+        self._next_traj = self._next_traj + count[-1]
         return self._base.observation_arrays()
