@@ -174,3 +174,23 @@ def test_wandb_online_without_an_account_fails_with_a_config_error(tmp_path,
     with pytest.raises(ConfigError, match="logger.wandb_offline=true"):
         make_loggers(tmp_path, "run", tensorboard=False, wandb=True,
                      wandb_project="p", wandb_offline=False)
+
+
+def test_the_tensorboard_writer_is_opened_with_the_purge_step(tmp_path):
+    """``tensorboard_logger`` overrides TorchRL's ``_create_experiment`` hook to pass
+    ``purge_step``, which the writer records as a session start at that step (what
+    TensorBoard purges from): this fails if TorchRL stops making its writer through
+    that hook."""
+    pytest.importorskip("tensorboard")
+    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
+    from tensorboard.compat.proto.event_pb2 import SessionLog
+
+    from neural_homeostat.training.loggers import tensorboard_logger
+
+    logger = tensorboard_logger(tmp_path, purge_step=3)
+    logger.log_scalar("train/lr", 0.5, step=3)
+    logger.experiment.close()
+    (events,) = (tmp_path / "tensorboard").glob("events.out.tfevents.*")
+    starts = [e.step for e in EventFileLoader(str(events)).Load()
+              if e.HasField("session_log") and e.session_log.status == SessionLog.START]
+    assert starts == [3]
