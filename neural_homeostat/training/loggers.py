@@ -140,8 +140,9 @@ class RunLogger:
         self.loggers = list(loggers)
         unsent = [r for r in self.csv.rows if int(r["iteration"]) > logged_through]
         if unsent:
-            log.info("sending the loggers iteration %s, which they lost when the run "
-                     "was killed", span([int(r["iteration"]) for r in unsent]))
+            log.info("sending the loggers iteration %s, which they do not hold (a kill "
+                     "after its checkpoint, or a run copied without its torchrl/ log)",
+                     span([int(r["iteration"]) for r in unsent]))
         for row in unsent:
             self.publish({k: v if k == "iteration" else float(v) for k, v in row.items()})
 
