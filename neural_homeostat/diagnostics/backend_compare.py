@@ -15,7 +15,7 @@ means must be within 4 standard errors and the ratio of standard deviations with
 
 A random walker starves: at the task's default decay its episodes last 5,500 to 7,700
 control steps (``results/random_policy.csv``). To fit a short GPU check the default
-here is ten times the decay (``nutrient_decay=0.0015``: episodes of about 600 steps),
+here is ten times the decay (``decay_factor=10``: episodes of about 600 steps),
 and episodes are truncated at ``max_steps``; both backends run the same config.
 Writes JSON (``out``) and exits with status 1 if a quantity differs.
 """
@@ -33,6 +33,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from neural_homeostat.cli import parse_args, run_main
+from neural_homeostat.homeostasis.nutrients import NutrientModel
 
 QUANTITIES = ("length", "meals", "torso_height", "torso_speed")
 """What is compared per episode."""
@@ -52,8 +53,9 @@ class CompareConfig:
     """Episodes per backend, run at once (one per environment)."""
     max_steps: int = 2000
     """Episodes are truncated after this many control steps."""
-    nutrient_decay: float = 0.0015
-    """The task's nutrient decay (ten times the default: shorter episodes)."""
+    decay_factor: float = 10.0
+    """The nutrient decay as a multiple of the task's default (``NutrientModel.decay``):
+    ten times it gives episodes of about 600 steps."""
     reward: str = "shaped"
     """The reward (its death semantics end the episode alike on both backends)."""
     device: str = "cuda"
@@ -66,6 +68,11 @@ class CompareConfig:
     strict: bool = True
     """Exit with status 1 when a quantity differs (false: report only, for the dry
     run's few episodes, too few for the test)."""
+
+
+def nutrient_decay(cfg: CompareConfig) -> float:
+    """The nutrient decay the comparison runs at: ``decay_factor`` times the default."""
+    return cfg.decay_factor * NutrientModel.decay
 
 
 def _rollout(env, actions, episodes: int, max_steps: int, nq: int, xp) -> dict:
@@ -128,7 +135,7 @@ def run(cfg: CompareConfig) -> dict:
     if cfg.episodes < 2:
         raise ValueError(f"episodes must be >= 2, got {cfg.episodes}")
     reward = RewardConfig.named(cfg.reward)
-    overrides = {"nutrient_decay": cfg.nutrient_decay}
+    overrides = {"nutrient_decay": nutrient_decay(cfg)}
     composer_env = nh.load(cfg.env, seed=cfg.seed, **overrides)
     nq = composer_env.physics.model.nq  # proprioception: qpos[2:], then qvel
     n = cfg.episodes
@@ -155,7 +162,7 @@ def run(cfg: CompareConfig) -> dict:
                     array_namespace(torch.zeros(1)))
     rows = compare(warp["values"], cpu["values"])
     return {"env": cfg.env, "device": cfg.device, "episodes": n,
-            "max_steps": cfg.max_steps, "nutrient_decay": cfg.nutrient_decay,
+            "max_steps": cfg.max_steps, "nutrient_decay": nutrient_decay(cfg),
             "reward": cfg.reward, "seed": cfg.seed,
             "warp_seconds": warp["seconds"], "cpu_seconds": cpu["seconds"],
             "warp_unfinished": warp["unfinished"], "cpu_unfinished": cpu["unfinished"],
