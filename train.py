@@ -1,6 +1,6 @@
 """Train a homeostatic PPO agent: ``python train.py [group=option ...] [key=value ...]``.
 
-    python train.py experiment=quick                   # 5-8 minutes on 2 cores (README)
+    python train.py experiment=quick                   # 5-8 minutes on 2 cores (README, "The first run")
     python train.py -m reward=shaped,biased,homeo,cartpole
     python train.py resume=runs/2025-01-01/12-00-00_trp_shaped
 

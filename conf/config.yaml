@@ -3,7 +3,7 @@
 # serves as the groups' options (Hydra's ConfigStore); `python train.py --cfg job`
 # prints them all. This file picks the options; experiment/ overlays set a run's scale.
 #   python train.py                              the paper's protocol (experiment=paper)
-#   python train.py experiment=quick             the same pipeline in minutes (README)
+#   python train.py experiment=quick             the same pipeline in minutes (README, "The first run")
 #   python train.py -m reward=shaped,biased,homeo,cartpole
 #   python train.py env=thermal env.nutrient_decay=0.0003 reward.beta1=10
 defaults:

@@ -52,7 +52,7 @@ class RolloutConfig:
     video_every: int = 2
     """Render one frame every this many control steps (the video plays at 20 /
     video_every frames per second, in real time). Rendering is most of a video
-    rollout's cost (README, "Use"): 5 or 10 makes it that many times cheaper."""
+    rollout's cost (docs/experiments.md, "Rollouts and videos"): 5 or 10 makes it that many times cheaper."""
     width: int = 480
     """Video frame width, in pixels."""
     height: int = 360

@@ -1,5 +1,5 @@
-"""The house's rules, read from the imports of every module (see README,
-"Architecture"): each layer imports only those below it, and no two modules import
+"""The house's rules, read from the imports of every module (see
+docs/architecture.md): each layer imports only those below it, and no two modules import
 each other, directly or round a circle."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""README's "Make your own task": a four-resource task from a config and a spec alone."""
+"""docs/tasks.md, "Make your own task": a four-resource task from a config and a spec alone."""
 
 from __future__ import annotations
 

@@ -10,7 +10,7 @@
 #   - a longer horizon (gamma 0.995) and a learning rate that falls only tenfold.
 # 1,220 iterations x 8,192 steps = 9,994,240 steps. Test runs: 10 episodes capped at
 # 60,000 steps (the paper's cap) every 122 iterations and after the last.
-# How it was found, its ablation and its cost: README, "A CPU recipe".
+# How it was found, its ablation and its cost: docs/recipe.md.
 iterations: 1220
 collector:
   num_envs: 32

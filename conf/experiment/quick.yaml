@@ -1,8 +1,8 @@
 # @package _global_
 # The paper's pipeline cut down to minutes on two cores: 16 iterations x 16,000 steps
 # from 10 environments (2.6e5 steps, 0.2 % of the paper's), test runs of 10 episodes
-# capped at 10,000 steps after iterations 8 and 16. Cost (README, "Measured figures"):
-# 5.1 min on MuJoCo 3.17, 7.6 min on MuJoCo 4.1 with the 2-vCPU machine shared.
+# capped at 10,000 steps after iterations 8 and 16. Cost (docs/performance.md, "Measured figures"):
+# 7.6 min on MuJoCo 4.1 with the 2-vCPU machine shared (5.1 min on MuJoCo 3.17).
 iterations: 16
 collector:
   num_envs: 10

@@ -5,7 +5,7 @@
 Copies ``config.yaml``, ``metrics.csv`` and ``summary.json``; a run without
 ``summary.json`` (unfinished) also gets ``checkpoints/last.pt`` (about 1 MB), so that
 ``python train.py resume=DEST_DIR`` continues it exactly on a machine of the same CPU
-kind (see README, "What is exact on which machine"). The copy is made into a fresh
+kind (see docs/training.md, "What is exact on which machine"). The copy is made into a fresh
 temporary folder and renamed into place, so a half-written snapshot never replaces a
 whole one.
 """

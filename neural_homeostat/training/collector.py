@@ -23,8 +23,8 @@ the same values as the general path (tests hold them to it);
 ``neural_homeostat/diagnostics/profile_step.py`` prints the split of one step. (Splitting the batch into
 groups whose physics overlaps the other groups' policy was measured slower than this
 on a 2-core machine, and it would change the shapes the policy's float32 kernels see,
-hence their rounding, and the random stream, so it is not offered; README's
-"Measured figures" gives the numbers.)
+hence their rounding, and the random stream, so it is not offered; docs/performance.md,
+"Measured figures", gives the numbers.)
 """
 
 from __future__ import annotations

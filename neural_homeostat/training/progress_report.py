@@ -42,9 +42,9 @@ PAPER_FRAMES = 500 * 300_000
 """The paper's frames per run (SPEC 5; ``conf/experiment/paper.yaml``)."""
 PAPER_ON_CPU = (
     "this is the paper's scale ({frames} frames); on this machine without CUDA it "
-    "takes more than a day per run (README, \"Measured figures\": a paper iteration "
-    "takes about 4.5 minutes on two cores, 500 of them about 1.5 days). For a run on "
-    "CPU choose experiment=cpu (4.5e6 frames, the scale of results/) or "
+    "takes more than a day per run (docs/performance.md, \"At the paper's scale\": a "
+    "paper iteration takes about 4.5 minutes on two cores, 500 of them about 1.5 days). "
+    "For a run on CPU choose experiment=cpu (4.5e6 frames, the scale of results/) or "
     "experiment=quick (2.6e5 frames, the pipeline end to end)")
 
 
