@@ -41,13 +41,16 @@ def interrupt_at(monkeypatch):
     """``interrupt_at(iteration, patch=monkeypatch)``: Ctrl-C at the start of
     ``iteration`` (0-based) of the next training run, as a user would press it."""
     from neural_homeostat.training import loop
+    from neural_homeostat.training.schedule import Stream
 
     def arm(iteration: int, patch=monkeypatch) -> None:
-        real = loop.linear_lr
+        real = loop.derive_seed
 
-        def lr(k, *args):
-            if k == iteration:
+        def seed(root, stream, k=0):
+            # Every iteration seeds its update's stream first thing, whatever its
+            # learning-rate schedule.
+            if stream == Stream.TRAIN_TORCH and k == iteration:
                 raise KeyboardInterrupt
-            return real(k, *args)
-        patch.setattr(loop, "linear_lr", lr)
+            return real(root, stream, k)
+        patch.setattr(loop, "derive_seed", seed)
     return arm

@@ -29,7 +29,7 @@ BETA_KEY = "beta"
 VALUE_KEY = "state_value"
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {
-    "tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "silu": nn.SiLU,
+    "tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "silu": nn.SiLU, "gelu": nn.GELU,
 }
 """The activations a config may name (``agent.activation``)."""
 

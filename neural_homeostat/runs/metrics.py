@@ -59,7 +59,9 @@ class MetricsCSV:
       frames_per_iteration: the run's batch size, for the ``frames`` of rebuilt rows.
 
     Raises:
-      ColumnsError: the file has other columns than ``columns``.
+      ColumnsError: the file has columns that ``columns`` lacks. A file that lacks
+        some of ``columns`` (written before they were added) is taken, its rows
+        getting NaN in them, with a warning.
       CheckpointError: rows the checkpoint's iterations need are gone for good.
     """
 
@@ -97,10 +99,17 @@ class MetricsCSV:
                 log.warning("%s: dropped its last row, which a kill cut short (%r)",
                             self.path, lines.pop().strip()[:60])
             reader = csv.DictReader(lines)
-            if tuple(reader.fieldnames or ()) != self.columns:
+            have = tuple(reader.fieldnames or ())
+            added = [c for c in self.columns if c not in have]
+            if set(have) - set(self.columns) or not have:
                 raise ColumnsError(f"{self.path} has other columns than this run logs")
+            if added:
+                log.warning("%s was written by an older version without the columns "
+                            "%s: its earlier rows get NaN there", self.path,
+                            ", ".join(added))
             later = []
             for r in reader:
+                r.update({c: "nan" for c in added})
                 if None in r or None in r.values() or not r["iteration"].isdigit():
                     log.warning("%s: dropped a row a kill cut short", self.path)
                 elif int(r["iteration"]) <= resume_from:

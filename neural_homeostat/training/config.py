@@ -58,6 +58,22 @@ CriticLoss = _Choice("CriticLoss", {name: name for name in CRITIC_LOSSES})
 """The value errors (``neural_homeostat.agents.loss.CRITIC_LOSSES``)."""
 
 
+class Optimizer(_Choice):
+    """The optimiser of actor and critic together."""
+
+    adam = "adam"
+    adamw = "adamw"
+
+
+class LRSchedule(_Choice):
+    """How the learning rate moves over a run."""
+
+    linear = "linear"
+    """From ``lr`` at the first iteration to ``lr_final`` at the last (the paper)."""
+    adaptive = "adaptive"
+    """Steered toward ``desired_kl`` before every gradient step (RSL-RL, Brax)."""
+
+
 EnvBackend = _Choice("EnvBackend", {name: name for name in BACKENDS})
 """How the environments are stepped (``neural_homeostat.envs.factory.BACKENDS``)."""
 
@@ -141,7 +157,7 @@ class PPOConfig:
     hidden: List[int] = dataclasses.field(default_factory=lambda: [256, 64])
     """Hidden widths of the policy MLP and of the (separate) value MLP."""
     activation: Activation = Activation.tanh
-    """Activation after every hidden layer (tanh, relu, elu, silu)."""
+    """Activation after every hidden layer (tanh, relu, elu, silu, gelu)."""
     head_gain: float = 0.01
     """Orthogonal gain of the policy's alpha and beta heads."""
     gamma: float = 0.99
@@ -160,12 +176,31 @@ class PPOConfig:
     """c3, weight of the KL penalty mean((rho - 1) - log rho)."""
     loss_critic_type: CriticLoss = CriticLoss.l2
     """Value error: l2 (squared, not halved), l1 or smooth_l1."""
+    optimizer: Optimizer = Optimizer.adam
+    """adam (the paper) or adamw (decoupled weight decay, ``weight_decay``)."""
+    weight_decay: float = 0.0
+    """AdamW's decoupled weight decay per step (times the learning rate); adamw only."""
     lr: float = 3.0e-4
-    """Adam learning rate at the first iteration."""
+    """Learning rate at the first iteration."""
     lr_final: float = 1.0e-5
-    """Learning rate at the last iteration; linear in between."""
+    """Learning rate at the last iteration with ``lr_schedule=linear``."""
+    lr_schedule: LRSchedule = LRSchedule.linear
+    """linear (``lr`` -> ``lr_final``) or adaptive (toward ``desired_kl``, from ``lr``)."""
+    desired_kl: float = 0.01
+    """With ``lr_schedule=adaptive``: the KL estimate per minibatch steered to; the rate
+    falls when the KL is above twice this and rises when it is below half."""
+    adaptive_lr_factor: float = 1.5
+    """With ``lr_schedule=adaptive``: the factor of one change of the rate."""
+    adaptive_lr_min: float = 1.0e-5
+    """With ``lr_schedule=adaptive``: the lowest rate."""
+    adaptive_lr_max: float = 1.0e-2
+    """With ``lr_schedule=adaptive``: the highest rate."""
+    target_kl: Optional[float] = None
+    """Early stop (SB3): an iteration's epochs end at the first minibatch whose KL
+    estimate, measured before its step, exceeds 1.5 x this (that step is not taken);
+    null: every epoch runs (the paper)."""
     adam_eps: float = 1.0e-5
-    """Adam's epsilon."""
+    """The optimiser's epsilon."""
     max_grad_norm: float = 0.5
     """Gradient-norm clipping over actor and critic parameters together."""
     epochs: int = MISSING
@@ -443,9 +478,24 @@ def validate(cfg: DictConfig) -> None:
     if not 0.0 <= a.lmbda <= 1.0:
         raise ConfigError(f"agent.lmbda must lie in [0, 1], got {a.lmbda}")
     for key in ("lr", "lr_final", "adam_eps", "max_grad_norm", "clip_epsilon",
-                "obs_norm_clip"):
+                "obs_norm_clip", "desired_kl", "adaptive_lr_min", "adaptive_lr_max"):
         if not a[key] > 0:
             raise ConfigError(f"agent.{key} must be > 0, got {a[key]}")
+    if a.target_kl is not None and not a.target_kl > 0:
+        raise ConfigError(f"agent.target_kl must be > 0 or null, got {a.target_kl}")
+    if not a.adaptive_lr_factor > 1:
+        raise ConfigError(f"agent.adaptive_lr_factor must be > 1, got "
+                          f"{a.adaptive_lr_factor}")
+    if (str(a.lr_schedule) == LRSchedule.adaptive.value
+            and not a.adaptive_lr_min <= a.lr <= a.adaptive_lr_max):
+        raise ConfigError(f"agent.lr ({a.lr}) must lie in [agent.adaptive_lr_min, "
+                          f"agent.adaptive_lr_max] ([{a.adaptive_lr_min}, "
+                          f"{a.adaptive_lr_max}]) with agent.lr_schedule=adaptive")
+    if a.weight_decay < 0:
+        raise ConfigError(f"agent.weight_decay must be >= 0, got {a.weight_decay}")
+    if a.weight_decay > 0 and str(a.optimizer) != Optimizer.adamw.value:
+        raise ConfigError(f"agent.weight_decay={a.weight_decay} needs "
+                          "agent.optimizer=adamw (adam's weight decay is not decoupled)")
     _check_finite(cfg)
     try:
         check_seed(cfg.seed)
@@ -481,7 +531,7 @@ def _check_finite(cfg: DictConfig, prefix: str = "") -> None:
 
 
 __all__ = ["Activation", "CheckpointConfig", "CollectorBackend", "CollectorConfig",
-           "ConfigError", "CriticLoss", "Device", "ENV_SCHEMAS", "EnvBackend",
+           "ConfigError", "CriticLoss", "Device", "LRSchedule", "Optimizer", "ENV_SCHEMAS", "EnvBackend",
            "EvalConfig", "LoggerConfig", "PPOConfig", "RewardName", "RewardSchema",
            "ThreadsConfig", "TrainConfig", "env_schema", "register_configs",
            "reward_config", "reward_schema", "task_config", "unknown_keys", "validate"]

@@ -89,8 +89,12 @@ def make_gae(agent: DictConfig, critic) -> GAE:
                average_gae=False)
 
 
-def make_optimizer(agent: DictConfig, params) -> torch.optim.Adam:
-    """One Adam over actor and critic; the learning rate is set every iteration."""
+def make_optimizer(agent: DictConfig, params) -> torch.optim.Optimizer:
+    """One Adam (or AdamW, ``agent.optimizer``) over actor and critic; the learning
+    rate starts at ``agent.lr`` and is set by the schedule (``agent.lr_schedule``)."""
+    if str(agent.get("optimizer", "adam")) == "adamw":
+        return torch.optim.AdamW(params, lr=agent.lr, eps=agent.adam_eps,
+                                 weight_decay=float(agent.weight_decay))
     return torch.optim.Adam(params, lr=agent.lr, eps=agent.adam_eps)
 
 
@@ -102,7 +106,7 @@ class Learner:
     critic: TensorDictModule
     loss: ClipKLPPOLoss
     gae: GAE
-    optimizer: torch.optim.Adam
+    optimizer: torch.optim.Optimizer
     params: list
     """Actor and critic parameters together (the optimiser's and the clipping's)."""
     obs_norm: RunningObservationNorm | None = None
@@ -133,6 +137,11 @@ class Learner:
     def set_lr(self, lr: float) -> None:
         for group in self.optimizer.param_groups:
             group["lr"] = lr
+
+    @property
+    def lr(self) -> float:
+        """The optimiser's learning rate now (saved with its state)."""
+        return float(self.optimizer.param_groups[0]["lr"])
 
 
 def make_learner(agent: DictConfig, obs_dim: int, action_dim: int,

@@ -2,7 +2,8 @@
 
 One iteration (SPEC 5), :func:`iterate`:
 
-1. set the learning rate of this iteration (linear, ``lr`` -> ``lr_final``);
+1. set the learning rate of this iteration (linear, ``lr`` -> ``lr_final``; with
+   ``agent.lr_schedule=adaptive`` the update steers it and the optimiser keeps it);
 2. seed torch from (seed, iteration); with ``collector.reset_each_iteration`` also the
    environments, which start fresh episodes;
 3. collect ``frames_per_batch`` steps with the current policy (sampled actions);
@@ -162,8 +163,11 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
 def iterate(k: int, cfg: DictConfig, collector, learner: factories.Learner,
             progress: Progress, env_root: int, task: Any) -> dict[str, Any]:
     """Iteration ``k`` (0-based): seed, collect, update; its metrics row (eval/ NaN)."""
-    lr = linear_lr(k, cfg.iterations, cfg.agent.lr, cfg.agent.lr_final)
-    learner.set_lr(lr)
+    if str(cfg.agent.lr_schedule) == "adaptive":
+        lr = learner.lr  # agent.lr at the start, then where the update left it
+    else:
+        lr = linear_lr(k, cfg.iterations, cfg.agent.lr, cfg.agent.lr_final)
+        learner.set_lr(lr)
     if cfg.collector.reset_each_iteration:
         collector.set_seed(derive_seed(env_root, Stream.TRAIN_ENV, k))
         collector.reset()

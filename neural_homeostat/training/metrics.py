@@ -57,6 +57,19 @@ LOSS_METRICS = {
 LOSS_KEYS = (*LOSS_METRICS, "loss/total", "loss/grad_norm")
 """Logged after every iteration; ``grad_norm`` is measured before clipping."""
 
+UPDATE_KEYS = (
+    "update/kl",                      # KL(before || after) of the whole update, on the batch
+    "update/clip_fraction",           # share of the batch with |rho - 1| > clip_epsilon after it
+    "update/explained_variance",      # of the updated critic on the batch's value targets
+    "update/concentration",           # the Beta policy's mean alpha + beta
+    "update/action_std",              # its mean per-dimension std, in action units
+    "update/steps",                   # gradient steps taken (agent.target_kl may stop early)
+    "update/epochs",                  # epochs begun
+    "update/lr_end",                  # learning rate after the update (adaptive: its latest)
+)
+"""Logged after every iteration: the health of the whole update
+(:func:`~neural_homeostat.training.update.update_health`), measured once after it."""
+
 END_DEATH, END_PHYSICS, END_CAP = "death", "physics", "cap"
 
 
@@ -73,7 +86,7 @@ def eval_keys(kinds: Sequence[str]) -> tuple[str, ...]:
 
 def columns(kinds: Sequence[str]) -> tuple[str, ...]:
     """Every column of ``metrics.csv``, in order."""
-    return ("iteration", "frames", *TRAIN_KEYS, *LOSS_KEYS, *eval_keys(kinds))
+    return ("iteration", "frames", *TRAIN_KEYS, *LOSS_KEYS, *UPDATE_KEYS, *eval_keys(kinds))
 
 
 def classify_ends(physics_error: np.ndarray, step_count: np.ndarray,
@@ -147,5 +160,5 @@ def batch_metrics(batch: TensorDictBase, episodes: BatchEpisodes) -> dict[str, f
 
 
 __all__ = ["BatchEpisodes", "END_CAP", "END_DEATH", "END_PHYSICS", "LOSS_KEYS",
-           "LOSS_METRICS", "TRAIN_KEYS", "batch_episodes", "batch_metrics",
+           "LOSS_METRICS", "TRAIN_KEYS", "UPDATE_KEYS", "batch_episodes", "batch_metrics",
            "classify_ends", "columns", "eval_keys"]

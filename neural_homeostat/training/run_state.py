@@ -410,6 +410,8 @@ def report_line(row: dict[str, Any], progress: Progress, iterations: int) -> str
             f"fps {row['train/fps']:.0f}  collect {row['train/time_collect_s']:.1f}s  "
             f"update {row['train/time_update_s']:.1f}s  ep_len "
             f"{_length(progress.recent_length)}  deaths {progress.counters.deaths}")
+    if not math.isnan(row.get("update/kl", math.nan)):
+        line += f"  kl {row['update/kl']:.4f}"
     if not math.isnan(row["eval/length_mean"]):
         line += f"  eval length {row['eval/length_mean']:.0f}"
     return line

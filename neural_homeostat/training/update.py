@@ -2,6 +2,20 @@
 
 Each minibatch is one gradient step (norm clipping, Adam) whose gradient is
 accumulated over chunks of ``agent.grad_chunk`` samples (SPEC 5).
+
+Two optional controls of the update's size (both off by default, as in the paper):
+
+- ``agent.target_kl`` (SB3's rule): a minibatch whose KL estimate, measured before
+  its step, exceeds ``1.5 * target_kl`` is not stepped, and the iteration's epochs
+  stop there;
+- ``agent.lr_schedule=adaptive`` (RSL-RL's and Brax's rule): before each step the
+  learning rate is divided by ``agent.adaptive_lr_factor`` when the minibatch's KL
+  estimate exceeds ``2 * desired_kl`` and multiplied by it when it is below
+  ``desired_kl / 2``, within ``[adaptive_lr_min, adaptive_lr_max]``. The rate lives in
+  the optimiser's state, so a resumed run carries it on exactly.
+
+After the epochs, :func:`update_health` measures once, on the whole batch, how far the
+update moved the policy and how well the critic fits (the ``update/`` metrics).
 """
 
 from __future__ import annotations
@@ -14,17 +28,34 @@ from omegaconf import DictConfig
 from tensordict import TensorDictBase
 
 from neural_homeostat.agents import standardise_advantage, total_loss
+from neural_homeostat.agents.models import LOG_PROB_KEY, VALUE_KEY
 from neural_homeostat.training.factories import Learner
 from neural_homeostat.training.metrics import LOSS_KEYS, LOSS_METRICS
 
 _LOSS_INPUTS = ("observation", "action", "action_log_prob", "state_value", "advantage",
                 "value_target")
 
+TARGET_KL_MARGIN = 1.5
+"""SB3's early stop: epochs end once a minibatch's KL passes this times the target."""
+
+ADAPTIVE_KL_BAND = 2.0
+"""The adaptive rate moves when the KL leaves [desired / band, desired * band]."""
+
 
 def rows(data: TensorDictBase, index: torch.Tensor) -> TensorDictBase:
     """``data[index]`` for a 1-D ``data`` and index tensor, with ``index_select``: on
     the CPU several times faster than the advanced indexing of ``data[index]``."""
     return data.apply(lambda t: t.index_select(0, index), batch_size=index.shape)
+
+
+def adapted_lr(lr: float, kl: float, agent: DictConfig) -> float:
+    """The next learning rate of ``agent.lr_schedule=adaptive`` after a KL of ``kl``."""
+    desired, factor = float(agent.desired_kl), float(agent.adaptive_lr_factor)
+    if kl > desired * ADAPTIVE_KL_BAND:
+        lr = lr / factor
+    elif kl < desired / ADAPTIVE_KL_BAND:
+        lr = lr * factor
+    return min(max(lr, float(agent.adaptive_lr_min)), float(agent.adaptive_lr_max))
 
 
 def minibatch_step(data: TensorDictBase, index: torch.Tensor, learner: Learner,
@@ -41,8 +72,13 @@ def minibatch_step(data: TensorDictBase, index: torch.Tensor, learner: Learner,
     becomes the size-weighted mean of the chunks' values, and equals the minibatch's
     only when there is a single chunk.
 
+    With ``agent.target_kl`` set and the minibatch's KL estimate (measured before the
+    step) above ``1.5 * target_kl``, no step is taken and ``"stopped"`` is 1 in the
+    result. With ``agent.lr_schedule=adaptive`` the learning rate is adapted to that
+    KL before the step (see the module).
+
     Returns the minibatch's ``loss/`` metrics (:data:`LOSS_KEYS` the loss produced) as
-    detached scalar tensors.
+    detached scalar tensors, and ``"stopped"``.
     """
     chunk = int(agent.grad_chunk) or len(index)
     metrics: dict[str, torch.Tensor] = {}
@@ -60,10 +96,69 @@ def minibatch_step(data: TensorDictBase, index: torch.Tensor, learner: Learner,
             if key in out.keys():
                 add(name, out.get(key).detach().mean() * weight)
         add("loss/total", loss.detach())
+    target_kl = agent.get("target_kl")
+    adaptive = str(agent.get("lr_schedule", "linear")) == "adaptive"
+    if target_kl is not None or adaptive:
+        kl = float(metrics["loss/kl_estimate"])  # one host read, only with a control on
+        if target_kl is not None and kl > TARGET_KL_MARGIN * float(target_kl):
+            learner.optimizer.zero_grad(set_to_none=True)
+            metrics["loss/grad_norm"] = torch.tensor(math.nan)
+            metrics["stopped"] = torch.tensor(1.0)
+            return metrics
+        if adaptive:
+            learner.set_lr(adapted_lr(learner.lr, kl, agent))
     metrics["loss/grad_norm"] = torch.nn.utils.clip_grad_norm_(learner.params,
                                                                agent.max_grad_norm)
     learner.optimizer.step()
+    metrics["stopped"] = torch.tensor(0.0)
     return metrics
+
+
+@torch.no_grad()
+def update_health(flat: TensorDictBase, learner: Learner,
+                  agent: DictConfig) -> dict[str, float]:
+    """How far the whole update moved the policy, measured once on the whole batch.
+
+    ``flat`` is the iteration's batch (1-D) with the collection-time log-probs and
+    values. With the updated networks:
+
+    - ``update/kl``: mean((rho - 1) - log rho), rho = pi_new(a|s) / pi_old(a|s), the
+      estimate of KL(pi_old || pi_new) of the whole update (not a mean over minibatches);
+    - ``update/clip_fraction``: the share of samples with |rho - 1| > clip_epsilon;
+    - ``update/explained_variance``: 1 - var(target - V_new) / var(target);
+    - ``update/concentration``: the Beta policy's mean alpha + beta over samples and
+      action dimensions (1 + 1 = 2 is uniform; larger is more deterministic);
+    - ``update/action_std``: the mean per-dimension standard deviation of the action,
+      in action units ([0, 1]).
+    """
+    out: dict[str, float] = {}
+    sums = collections.defaultdict(float)
+    n = flat.numel()
+    eps = float(agent.clip_epsilon)
+    residuals, targets = [], []
+    for index in torch.arange(n, device=flat.device).split(int(agent.grad_chunk) or n):
+        part = rows(flat, index)
+        dist = learner.actor.get_dist(part)
+        log_ratio = dist.log_prob(part.get("action")) - part.get(LOG_PROB_KEY)
+        alpha, beta = dist.alpha, dist.beta
+        total = alpha + beta
+        std = (alpha * beta / (total.square() * (total + 1.0))).sqrt()
+        sums["kl"] += float((torch.expm1(log_ratio) - log_ratio).sum())
+        sums["clip"] += float(((log_ratio.exp() - 1.0).abs() > eps).float().sum())
+        sums["conc"] += float(total.mean(-1).sum())
+        sums["std"] += float(std.mean(-1).sum())
+        value = learner.critic(part.select("observation")).get(VALUE_KEY)
+        targets.append(part.get("value_target").reshape(-1))
+        residuals.append(targets[-1] - value.reshape(-1))
+    target, residual = torch.cat(targets).double(), torch.cat(residuals).double()
+    var = float(target.var(correction=0))
+    out["update/kl"] = sums["kl"] / n
+    out["update/clip_fraction"] = sums["clip"] / n
+    out["update/explained_variance"] = (1.0 - float(residual.var(correction=0)) / var
+                                        if var > 0 else math.nan)
+    out["update/concentration"] = sums["conc"] / n
+    out["update/action_std"] = sums["std"] / n
+    return out
 
 
 def ppo_update(batch: TensorDictBase, learner: Learner,
@@ -75,8 +170,12 @@ def ppo_update(batch: TensorDictBase, learner: Learner,
     :class:`~neural_homeostat.agents.normalization.ReturnScaler`).
 
     Each epoch shuffles the batch into minibatches of ``agent.minibatch_size``, one
-    :func:`minibatch_step` each. Returns the ``loss/`` metrics averaged over every
-    minibatch of the iteration.
+    :func:`minibatch_step` each, until ``agent.target_kl`` (if set) stops them. Returns
+    the ``loss/`` metrics averaged over every minibatch of the iteration (a stopped
+    minibatch's included: its losses were measured), and the ``update/`` metrics:
+    :func:`update_health`, the gradient steps taken (``update/steps``), the epochs
+    begun (``update/epochs``) and the learning rate after the update
+    (``update/lr_end``).
     """
     if learner.reward_scaler is not None:
         learner.reward_scaler.scale_(batch.get(("next", "reward")),
@@ -87,13 +186,30 @@ def ppo_update(batch: TensorDictBase, learner: Learner,
     flat = batch.select(*_LOSS_INPUTS).reshape(-1)
     n, size = flat.numel(), int(agent.minibatch_size)
     sums: dict[str, float] = collections.defaultdict(float)
-    steps = 0
+    counts: dict[str, int] = collections.defaultdict(int)
+    steps = epochs = 0
+    stopped = False
     for _ in range(int(agent.epochs)):
+        epochs += 1
         for index in torch.randperm(n, device=flat.device).split(size):
-            for name, value in minibatch_step(flat, index, learner, agent).items():
+            result = minibatch_step(flat, index, learner, agent)
+            stopped = bool(result.pop("stopped"))
+            if stopped:  # measured, not stepped: no gradient norm to count
+                result.pop("loss/grad_norm")
+            for name, value in result.items():
                 sums[name] += float(value)
-            steps += 1
-    return {k: (sums[k] / steps if k in sums else math.nan) for k in LOSS_KEYS}
+                counts[name] += 1
+            steps += not stopped
+            if stopped:
+                break
+        if stopped:
+            break
+    out = {k: (sums[k] / counts[k] if counts[k] else math.nan) for k in LOSS_KEYS}
+    out.update(update_health(flat, learner, agent))
+    out.update({"update/steps": float(steps), "update/epochs": float(epochs),
+                "update/lr_end": learner.lr})
+    return out
 
 
-__all__ = ["minibatch_step", "ppo_update", "rows"]
+__all__ = ["ADAPTIVE_KL_BAND", "TARGET_KL_MARGIN", "adapted_lr", "minibatch_step",
+           "ppo_update", "rows", "update_health"]

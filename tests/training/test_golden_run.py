@@ -34,6 +34,9 @@ a change of 0.1 % of the shaped reward's ``beta1`` (``train/reward_mean`` then d
 not catch every change of 0.1 % of a parameter (``env.nutrient_decay`` + 0.07 % moves
 ``train/reward_mean`` by 8e-5). That finer net is the exact test's.
 
+Columns added after a file was recorded (:data:`ADDED_SINCE`) are not in it: the run
+must log every column of the file, and may log those besides.
+
 Regenerate a file only for a change of behaviour that is meant.
 """
 
@@ -75,6 +78,13 @@ EXACT_ACROSS_MACHINES = (
     "eval/eaten_red_mean", "eval/deaths", "eval/physics_errors", "eval/capped",
 )
 """Columns that came out the same on both machines, in both iterations."""
+
+
+ADDED_SINCE = ("update/kl", "update/clip_fraction", "update/explained_variance",
+               "update/concentration", "update/action_std", "update/steps",
+               "update/epochs", "update/lr_end")
+"""Columns logged since the stored files were recorded (the update's health, issue 29):
+measured after the update, so they change none of the stored columns."""
 
 
 def golden_file(capability: str) -> Path:
@@ -136,7 +146,7 @@ def test_the_tiny_seed0_run_repeats_this_kind_of_machines_golden_metrics_exactly
                     f"and copy <dir>/metrics.csv to {path.relative_to(ROOT)}")
     golden_columns, golden = read_rows(path)
     columns, rows = tiny_run
-    assert columns == golden_columns
+    assert [c for c in columns if c not in ADDED_SINCE] == golden_columns
     assert len(rows) == len(golden) == 2
     for got, want in zip(rows, golden):
         differ = {k: (got[k], want[k]) for k in want if got[k] != want[k]}
@@ -148,7 +158,8 @@ def test_the_tiny_seed0_run_agrees_with_every_stored_golden_within_the_measured_
         tiny_run, capability):
     golden_columns, golden = read_rows(golden_file(capability))
     columns, rows = tiny_run
-    assert columns == golden_columns and len(rows) == len(golden) == 2
+    assert [c for c in columns if c not in ADDED_SINCE] == golden_columns
+    assert len(rows) == len(golden) == 2
     assert not cross_machine_differences(rows, golden)
 
 

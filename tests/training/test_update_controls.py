@@ -1,0 +1,184 @@
+"""The update's health metrics and its two size controls (``agent.target_kl``,
+``agent.lr_schedule=adaptive``): measured once on the whole batch, stopping or steering
+the update as SB3 and RSL-RL do, and resuming exactly."""
+
+from __future__ import annotations
+
+import math
+
+import pandas as pd
+import pytest
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict
+
+from neural_homeostat.runs import checkpoint as ckpt
+from neural_homeostat.training import TrainingInterrupted, factories, train
+from neural_homeostat.training.config import ConfigError, validate
+from neural_homeostat.training.metrics import UPDATE_KEYS, columns
+from neural_homeostat.training.update import adapted_lr, ppo_update, update_health
+
+OBS_DIM, ACT_DIM, ENVS, STEPS = 11, 3, 4, 64   # a batch of 256, minibatches of 64
+TIMING = ("train/fps", "train/time_collect_s", "train/time_update_s")
+
+
+def make_learner(agent) -> factories.Learner:
+    torch.manual_seed(0)
+    return factories.make_learner(agent, OBS_DIM, ACT_DIM, torch.device("cpu"), ENVS)
+
+
+def collected(learner: factories.Learner) -> TensorDict:
+    """A batch ``[ENVS, STEPS]`` as the collector leaves it, acted by ``learner``."""
+    g = torch.Generator().manual_seed(1)
+    obs = torch.randn(ENVS, STEPS, OBS_DIM, generator=g)
+    with torch.no_grad():
+        td = learner.actor(TensorDict({"observation": obs}, [ENVS, STEPS]))
+    done = torch.zeros(ENVS, STEPS, 1, dtype=torch.bool)
+    return TensorDict({
+        "observation": obs, "action": td["action"],
+        "action_log_prob": td["action_log_prob"],
+        "next": {"observation": torch.randn(ENVS, STEPS, OBS_DIM, generator=g),
+                 "reward": torch.randn(ENVS, STEPS, 1, generator=g),
+                 "done": done, "terminated": done.clone(), "truncated": done.clone()},
+    }, [ENVS, STEPS])
+
+
+@pytest.fixture
+def agent(compose_config):
+    return compose_config("agent.minibatch_size=64", "agent.epochs=4",
+                          "agent.head_gain=1.0").agent
+
+
+def with_(agent, **values):
+    agent = agent.copy()
+    OmegaConf.set_struct(agent, False)
+    agent.update(values)
+    return agent
+
+
+def test_every_update_metric_is_a_metrics_csv_column():
+    assert set(UPDATE_KEYS) <= set(columns(("blue", "red")))
+
+
+def test_the_update_kl_is_zero_before_any_step_and_positive_after_the_update(agent):
+    learner = make_learner(agent)
+    batch = collected(learner)
+    learner.gae(batch)
+    flat = batch.reshape(-1)
+    before = update_health(flat, learner, agent)
+    assert before["update/kl"] == 0.0 and before["update/clip_fraction"] == 0.0
+    out = ppo_update(collected(learner), learner, agent)
+    assert out["update/kl"] > 1e-4
+    assert out["update/steps"] == 16 and out["update/epochs"] == 4
+
+
+def test_the_update_kl_is_the_batchs_mean_of_rho_minus_one_minus_log_rho(agent):
+    learner = make_learner(agent)
+    batch = collected(learner)
+    ppo_update(batch, learner, agent)
+    flat = batch.reshape(-1)
+    with torch.no_grad():
+        new = learner.actor.get_dist(flat).log_prob(flat["action"])
+    log_rho = new - flat["action_log_prob"]
+    want = float((log_rho.exp() - 1 - log_rho).mean())
+    got = update_health(flat, learner, agent)
+    assert got["update/kl"] == pytest.approx(want, rel=1e-5)
+    clipped = float(((log_rho.exp() - 1).abs() > agent.clip_epsilon).float().mean())
+    assert got["update/clip_fraction"] == pytest.approx(clipped)
+
+
+def test_the_concentration_and_std_are_the_beta_policys(agent):
+    learner = make_learner(agent)
+    flat = collected(learner).reshape(-1)
+    flat["value_target"] = torch.randn(flat.numel(), 1)
+    with torch.no_grad():
+        dist = learner.actor.get_dist(flat)
+    a, b = dist.alpha, dist.beta
+    got = update_health(flat, learner, agent)
+    assert got["update/concentration"] == pytest.approx(float((a + b).mean()), rel=1e-5)
+    var = a * b / ((a + b) ** 2 * (a + b + 1))
+    assert got["update/action_std"] == pytest.approx(float(var.sqrt().mean()), rel=1e-5)
+
+
+def test_a_target_kl_stops_the_epochs_at_the_first_minibatch_past_1_5_times_it(agent):
+    learner = make_learner(agent)
+    out = ppo_update(collected(learner), learner, with_(agent, target_kl=1e-9))
+    # The first minibatch is measured before any step (KL 0) and stepped; the second
+    # sees the moved policy and stops the update without its step.
+    assert out["update/steps"] == 1 and out["update/epochs"] == 1
+
+
+def test_without_a_target_kl_every_minibatch_of_every_epoch_steps(agent):
+    learner = make_learner(agent)
+    out = ppo_update(collected(learner), learner, with_(agent, target_kl=None))
+    assert out["update/steps"] == 16
+
+
+def test_the_adaptive_rate_falls_above_twice_the_desired_kl_and_rises_below_half(agent):
+    a = with_(agent, desired_kl=0.01, adaptive_lr_factor=1.5, adaptive_lr_min=1e-5,
+              adaptive_lr_max=1e-2)
+    assert adapted_lr(3e-4, 0.03, a) == pytest.approx(2e-4)
+    assert adapted_lr(3e-4, 0.001, a) == pytest.approx(4.5e-4)
+    assert adapted_lr(3e-4, 0.01, a) == 3e-4
+    assert adapted_lr(1e-5, 1.0, a) == 1e-5 and adapted_lr(1e-2, 0.0, a) == 1e-2
+
+
+def test_an_adaptive_update_moves_the_optimisers_rate_and_a_linear_one_does_not(agent):
+    learner = make_learner(agent)
+    ppo_update(collected(learner), learner, agent)
+    assert learner.lr == agent.lr
+    out = ppo_update(collected(learner), learner, with_(agent, lr_schedule="adaptive"))
+    assert learner.lr != agent.lr and out["update/lr_end"] == learner.lr
+    assert learner.optimizer.state_dict()["param_groups"][0]["lr"] == learner.lr
+
+
+def test_adamw_decays_the_weights_it_was_asked_to(agent):
+    learner = make_learner(with_(agent, optimizer="adamw", weight_decay=1e-2))
+    assert isinstance(learner.optimizer, torch.optim.AdamW)
+    assert learner.optimizer.param_groups[0]["weight_decay"] == 1e-2
+    assert type(make_learner(agent).optimizer) is torch.optim.Adam
+
+
+@pytest.mark.parametrize("override, message", [
+    ("agent.target_kl=0", "agent.target_kl must be > 0"),
+    ("agent.desired_kl=-1", "agent.desired_kl must be > 0"),
+    ("agent.adaptive_lr_factor=1.0", "agent.adaptive_lr_factor must be > 1"),
+    ("agent.weight_decay=0.1", "needs agent.optimizer=adamw"),
+    ("agent.weight_decay=-0.1", "agent.weight_decay must be >= 0"),
+])
+def test_a_bad_control_value_is_refused_naming_its_key(compose_config, override, message):
+    with pytest.raises(ConfigError, match=message):
+        validate(compose_config(override))
+
+
+def test_an_adaptive_rate_outside_its_bounds_is_refused(compose_config):
+    with pytest.raises(ConfigError, match="agent.lr .* must lie in"):
+        validate(compose_config("agent.lr_schedule=adaptive", "agent.lr=0.1"))
+
+
+@pytest.mark.parametrize("controls", [
+    ("agent.lr_schedule=adaptive", "agent.desired_kl=0.001"),
+    ("agent.target_kl=0.00001",),
+])
+def test_a_resumed_run_with_a_control_repeats_an_uninterrupted_one_exactly(
+        compose_config, tmp_path, monkeypatch, interrupt_at, controls):
+    overrides = ("iterations=3", "agent.epochs=4", *controls)
+    train(compose_config(*overrides), tmp_path / "straight")
+    interrupt_at(2)
+    with pytest.raises(TrainingInterrupted):
+        train(compose_config(*overrides), tmp_path / "resumed")
+    monkeypatch.undo()
+    train(compose_config(f"resume={tmp_path / 'resumed'}"), None)
+    a = ckpt.load(tmp_path / "straight" / "checkpoints" / "last.pt")
+    b = ckpt.load(tmp_path / "resumed" / "checkpoints" / "last.pt")
+    assert a["optimizer"]["param_groups"][0]["lr"] == b["optimizer"]["param_groups"][0]["lr"]
+    for net in ("actor", "critic"):
+        assert all(torch.equal(a[net][k], b[net][k]) for k in a[net]), net
+    straight = pd.read_csv(tmp_path / "straight" / "metrics.csv").drop(columns=list(TIMING))
+    resumed = pd.read_csv(tmp_path / "resumed" / "metrics.csv").drop(columns=list(TIMING))
+    pd.testing.assert_frame_equal(straight, resumed)
+    lrs = straight["train/lr"].tolist()
+    if "agent.lr_schedule=adaptive" in controls:
+        assert len(set(lrs)) == 3  # the rate moved from iteration to iteration
+    else:
+        assert (straight["update/steps"] < 8).any()  # 8 = 4 epochs x 2 minibatches
