@@ -81,6 +81,10 @@ class ClipKLPPOLoss(ClipPPOLoss):
             separate_losses=separate_losses,
             reduction=reduction,
             clip_value=None if clip_value is None else float(clip_value),
+            # The networks' own parameters, not functional copies swapped in and out
+            # of the modules on every call: the same maths for a fraction of the
+            # overhead per minibatch (no target networks are used).
+            functional=False,
         )
         self.register_coeff_buffer("kl_coeff", float(kl_coeff))
         self._log_ratio: torch.Tensor | None = None

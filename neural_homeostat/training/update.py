@@ -21,6 +21,7 @@ update moved the policy and how well the critic fits (the ``update/`` metrics).
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 
 import torch
@@ -48,7 +49,7 @@ def rows(data: TensorDictBase, index: torch.Tensor) -> TensorDictBase:
     return data.apply(lambda t: t.index_select(0, index), batch_size=index.shape)
 
 
-def adapted_lr(lr: float, kl: float, agent: DictConfig) -> float:
+def adapted_lr(lr: float, kl: float, agent: DictConfig | StepOptions) -> float:
     """The next learning rate of ``agent.lr_schedule=adaptive`` after a KL of ``kl``."""
     desired, factor = float(agent.desired_kl), float(agent.adaptive_lr_factor)
     if kl > desired * ADAPTIVE_KL_BAND:
@@ -58,8 +59,37 @@ def adapted_lr(lr: float, kl: float, agent: DictConfig) -> float:
     return min(max(lr, float(agent.adaptive_lr_min)), float(agent.adaptive_lr_max))
 
 
+@dataclasses.dataclass(frozen=True)
+class StepOptions:
+    """The ``agent`` values one minibatch step reads, read once per update (an
+    OmegaConf lookup costs more than a small minibatch's arithmetic can hide)."""
+
+    grad_chunk: int
+    max_grad_norm: float
+    target_kl: float | None
+    adaptive: bool
+    desired_kl: float
+    adaptive_lr_factor: float
+    adaptive_lr_min: float
+    adaptive_lr_max: float
+
+    @classmethod
+    def of(cls, agent: DictConfig | StepOptions) -> StepOptions:
+        if isinstance(agent, StepOptions):
+            return agent
+        target = agent.get("target_kl")
+        return cls(grad_chunk=int(agent.grad_chunk),
+                   max_grad_norm=float(agent.max_grad_norm),
+                   target_kl=None if target is None else float(target),
+                   adaptive=str(agent.get("lr_schedule", "linear")) == "adaptive",
+                   desired_kl=float(agent.get("desired_kl", 0.01)),
+                   adaptive_lr_factor=float(agent.get("adaptive_lr_factor", 1.5)),
+                   adaptive_lr_min=float(agent.get("adaptive_lr_min", 1e-5)),
+                   adaptive_lr_max=float(agent.get("adaptive_lr_max", 1e-2)))
+
+
 def minibatch_step(data: TensorDictBase, index: torch.Tensor, learner: Learner,
-                   agent: DictConfig) -> dict[str, torch.Tensor]:
+                   agent: DictConfig | StepOptions) -> dict[str, torch.Tensor]:
     """One gradient step (norm clipping, Adam) on the minibatch ``data[index]``.
 
     The minibatch goes through the loss in chunks of ``agent.grad_chunk`` samples (0:
@@ -80,35 +110,38 @@ def minibatch_step(data: TensorDictBase, index: torch.Tensor, learner: Learner,
     Returns the minibatch's ``loss/`` metrics (:data:`LOSS_KEYS` the loss produced) as
     detached scalar tensors, and ``"stopped"``.
     """
-    chunk = int(agent.grad_chunk) or len(index)
-    metrics: dict[str, torch.Tensor] = {}
-
-    def add(name: str, value: torch.Tensor) -> None:
-        metrics[name] = metrics[name] + value if name in metrics else value
-
+    opts = StepOptions.of(agent)
+    chunk = opts.grad_chunk or len(index)
+    parts = index.split(chunk) if chunk < len(index) else (index,)
+    names: list[str] = []
+    values = total = None
     learner.optimizer.zero_grad(set_to_none=True)
-    for part in index.split(chunk):
-        weight = len(part) / len(index)
+    for part in parts:
         out = learner.loss(rows(data, part))
-        loss = total_loss(out) * weight
+        loss = total_loss(out)
+        if not names:
+            names = [name for name, key in LOSS_METRICS.items() if key in out.keys()]
+        part_values = torch.stack([out.get(LOSS_METRICS[name]).detach().reshape(())
+                                   for name in names])
+        if len(parts) > 1:  # one chunk: a weight of 1, and the same bits without it
+            weight = len(part) / len(index)
+            loss, part_values = loss * weight, part_values * weight
         loss.backward()
-        for name, key in LOSS_METRICS.items():
-            if key in out.keys():
-                add(name, out.get(key).detach().mean() * weight)
-        add("loss/total", loss.detach())
-    target_kl = agent.get("target_kl")
-    adaptive = str(agent.get("lr_schedule", "linear")) == "adaptive"
-    if target_kl is not None or adaptive:
+        values = part_values if values is None else values + part_values
+        total = loss.detach() if total is None else total + loss.detach()
+    metrics = dict(zip(names, values.unbind()))
+    metrics["loss/total"] = total
+    if opts.target_kl is not None or opts.adaptive:
         kl = float(metrics["loss/kl_estimate"])  # one host read, only with a control on
-        if target_kl is not None and kl > TARGET_KL_MARGIN * float(target_kl):
+        if opts.target_kl is not None and kl > TARGET_KL_MARGIN * opts.target_kl:
             learner.optimizer.zero_grad(set_to_none=True)
             metrics["loss/grad_norm"] = torch.tensor(math.nan)
             metrics["stopped"] = torch.tensor(1.0)
             return metrics
-        if adaptive:
-            learner.set_lr(adapted_lr(learner.lr, kl, agent))
+        if opts.adaptive:
+            learner.set_lr(adapted_lr(learner.lr, kl, opts))
     metrics["loss/grad_norm"] = torch.nn.utils.clip_grad_norm_(learner.params,
-                                                               agent.max_grad_norm)
+                                                               opts.max_grad_norm)
     learner.optimizer.step()
     metrics["stopped"] = torch.tensor(0.0)
     return metrics
@@ -185,6 +218,7 @@ def ppo_update(batch: TensorDictBase, learner: Learner,
     standardise_advantage(batch)
     flat = batch.select(*_LOSS_INPUTS).reshape(-1)
     n, size = flat.numel(), int(agent.minibatch_size)
+    opts = StepOptions.of(agent)
     sums: dict[str, float] = collections.defaultdict(float)
     counts: dict[str, int] = collections.defaultdict(int)
     steps = epochs = 0
@@ -192,7 +226,7 @@ def ppo_update(batch: TensorDictBase, learner: Learner,
     for _ in range(int(agent.epochs)):
         epochs += 1
         for index in torch.randperm(n, device=flat.device).split(size):
-            result = minibatch_step(flat, index, learner, agent)
+            result = minibatch_step(flat, index, learner, opts)
             stopped = bool(result.pop("stopped"))
             if stopped:  # measured, not stepped: no gradient norm to count
                 result.pop("loss/grad_norm")
@@ -211,5 +245,6 @@ def ppo_update(batch: TensorDictBase, learner: Learner,
     return out
 
 
-__all__ = ["ADAPTIVE_KL_BAND", "TARGET_KL_MARGIN", "adapted_lr", "minibatch_step",
+__all__ = ["ADAPTIVE_KL_BAND", "StepOptions", "TARGET_KL_MARGIN", "adapted_lr",
+           "minibatch_step",
            "ppo_update", "rows", "update_health"]

@@ -200,3 +200,24 @@ def test_another_tasks_checkpoint_is_refused_in_one_sentence(compose_config, tmp
         resume(compose_config, stopped_run)
     assert sorted(p.name for p in stopped_run.rglob("*")) == before
     assert not (stopped_run / "summary.json").exists()
+
+
+# ------------------------------------------------------- columns added since
+def test_a_metrics_csv_without_the_columns_added_since_resumes_with_nan_in_them(
+        tmp_path, caplog):
+    path = tmp_path / "metrics.csv"
+    path.write_text("iteration,frames\n1,256\n2,512\n")
+    with caplog.at_level(logging.WARNING):
+        MetricsCSV(path, ("iteration", "frames", "update/kl"), resume_from=2).close()
+    assert "without the columns update/kl" in caplog.text
+    assert path.read_text().splitlines() == [
+        "iteration,frames,update/kl", "1,256,nan", "2,512,nan"]
+
+
+def test_a_metrics_csv_with_a_column_this_run_does_not_log_is_refused(tmp_path):
+    from neural_homeostat.runs.metrics import ColumnsError
+    path = tmp_path / "metrics.csv"
+    path.write_text("iteration,frames,old/gone\n1,256,0.5\n")
+    with pytest.raises(ColumnsError, match="other columns"):
+        MetricsCSV(path, ("iteration", "frames"), resume_from=1)
+    assert path.read_text() == "iteration,frames,old/gone\n1,256,0.5\n"
