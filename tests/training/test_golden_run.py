@@ -1,23 +1,29 @@
 """A fixed-seed training run repeats the stored one: exactly on a machine of the same
 kind, within a measured tolerance on any other.
 
-``tests/training/golden/tiny_trp_shaped_seed0_metrics.<CAPABILITY>.csv`` is the ``metrics.csv`` of
+``tests/training/golden/tiny_trp_shaped_seed0_metrics.<KIND>.csv`` is the ``metrics.csv`` of
 
     python train.py experiment=tiny seed=0 progress=false hydra.run.dir=<dir>
 
-recorded on a machine whose torch reports that CPU capability
-(``torch.backends.cpu.get_cpu_capability()``):
+recorded on a machine of that kind: the CPU's vendor and the capability its torch
+reports (``torch.backends.cpu.get_cpu_capability()``), :func:`machine_kind`:
 
-- ``AVX512``: an Intel Xeon (AVX-512), at commit 76b9fca;
-- ``AVX2``: an AMD EPYC (Zen 2, AVX2), at commit 5f017e3, whose code gives the AVX512
-  file exactly on the Intel machines.
+- ``intel-AVX512``: an Intel Xeon (AVX-512), at commit 76b9fca;
+- ``amd-AVX2``: an AMD EPYC (Zen 2, AVX2), at commit 5f017e3, whose code gives the
+  intel-AVX512 file exactly on the Intel machines;
+- ``amd-AVX512``: an AMD EPYC (Zen 4, family 25 model 17, AVX-512), 2026-12-19, at the
+  commit that added it (its ``update/`` columns too); the code of cac8537 gives its
+  other columns exactly. Its torch picks the AVX512 kernels as the Intel machines'
+  does, yet its floats differ from the intel-AVX512 file from the 5th digit
+  (``train/reward_mean`` of iteration 1 by 2.5e-5 relative): the capability alone does
+  not name the kind.
 
 Torch picks its vectorised kernels by that capability, and they round differently:
 on one AMD machine the same run under ``ATEN_CPU_CAPABILITY=default`` differs from its
 own AVX2 run by as much as AVX2 does from AVX-512 (measured 2026-12-17). So the exact
-comparison is made against the file of the machine's own capability: every column but
+comparison is made against the file of the machine's own kind: every column but
 the wall-clock ones, as the floats' repr. A change of physics, meals, body, respawn,
-reward, done flags, seeding, GAE or the PPO update shows there. A capability with no
+reward, done flags, seeding, GAE or the PPO update shows there. A kind with no
 file skips that test and says how to record one.
 
 The cross-machine test compares against every stored file, with a tolerance: the
@@ -87,12 +93,38 @@ ADDED_SINCE = ("update/kl", "update/clip_fraction", "update/explained_variance",
 measured after the update, so they change none of the stored columns."""
 
 
-def golden_file(capability: str) -> Path:
-    return GOLDEN_DIR / f"{GOLDEN_STEM}.{capability}.csv"
+def cpu_vendor() -> str:
+    """``intel``, ``amd`` or ``other``, from the first ``vendor_id`` of /proc/cpuinfo."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return "other"
+    for line in text.splitlines():
+        if line.startswith("vendor_id"):
+            vendor = line.split(":", 1)[1].strip()
+            return {"GenuineIntel": "intel", "AuthenticAMD": "amd"}.get(vendor, "other")
+    return "other"
 
 
-def stored_capabilities() -> list[str]:
+def machine_kind() -> str:
+    """The kind of machine whose floats a golden file holds: vendor and capability."""
+    return f"{cpu_vendor()}-{torch.backends.cpu.get_cpu_capability()}"
+
+
+def golden_file(kind: str) -> Path:
+    return GOLDEN_DIR / f"{GOLDEN_STEM}.{kind}.csv"
+
+
+def stored_kinds() -> list[str]:
     return sorted(p.suffixes[-2].lstrip(".") for p in GOLDEN_DIR.glob(f"{GOLDEN_STEM}.*.csv"))
+
+
+def comparable(columns: list[str], golden_columns: list[str]) -> bool:
+    """The run logs every column of the file, in its order, and besides those only
+    columns added since files were first recorded (:data:`ADDED_SINCE`)."""
+    extra = [c for c in columns if c not in golden_columns]
+    return (set(extra) <= set(ADDED_SINCE)
+            and [c for c in columns if c in golden_columns] == golden_columns)
 
 
 def run_train(*args: str) -> subprocess.CompletedProcess:
@@ -133,32 +165,38 @@ def tiny_run(tmp_path_factory) -> tuple[list[str], list[dict[str, str]]]:
     return read_rows(out / "metrics.csv")
 
 
-def test_a_golden_is_stored_for_both_kinds_of_machine_this_project_runs_on():
-    assert {"AVX2", "AVX512"} <= set(stored_capabilities())
+def test_a_golden_is_stored_for_every_kind_of_machine_this_project_has_run_on():
+    assert {"intel-AVX512", "amd-AVX2", "amd-AVX512"} <= set(stored_kinds())
+
+
+def test_the_machine_kind_names_the_vendor_and_the_capability():
+    vendor, capability = machine_kind().split("-", 1)
+    assert vendor in ("intel", "amd", "other")
+    assert capability == torch.backends.cpu.get_cpu_capability()
 
 
 def test_the_tiny_seed0_run_repeats_this_kind_of_machines_golden_metrics_exactly(tiny_run):
-    capability = torch.backends.cpu.get_cpu_capability()
-    path = golden_file(capability)
+    kind = machine_kind()
+    path = golden_file(kind)
     if not path.exists():
-        pytest.skip(f"no golden recorded for CPU capability {capability}; record one "
+        pytest.skip(f"no golden recorded for this kind of machine ({kind}); record one "
                     f"with `python train.py {' '.join(COMMAND)} hydra.run.dir=<dir>` "
                     f"and copy <dir>/metrics.csv to {path.relative_to(ROOT)}")
     golden_columns, golden = read_rows(path)
     columns, rows = tiny_run
-    assert [c for c in columns if c not in ADDED_SINCE] == golden_columns
+    assert comparable(columns, golden_columns)
     assert len(rows) == len(golden) == 2
     for got, want in zip(rows, golden):
         differ = {k: (got[k], want[k]) for k in want if got[k] != want[k]}
         assert not differ, f"iteration {want['iteration']}: {differ}"
 
 
-@pytest.mark.parametrize("capability", stored_capabilities())
+@pytest.mark.parametrize("kind", stored_kinds())
 def test_the_tiny_seed0_run_agrees_with_every_stored_golden_within_the_measured_tolerance(
-        tiny_run, capability):
-    golden_columns, golden = read_rows(golden_file(capability))
+        tiny_run, kind):
+    golden_columns, golden = read_rows(golden_file(kind))
     columns, rows = tiny_run
-    assert [c for c in columns if c not in ADDED_SINCE] == golden_columns
+    assert comparable(columns, golden_columns)
     assert len(rows) == len(golden) == 2
     assert not cross_machine_differences(rows, golden)
 
@@ -168,6 +206,6 @@ def test_the_cross_machine_tolerance_catches_a_change_of_a_tenth_of_a_percent_in
     done = run_train(*COMMAND, "reward.beta1=100.1", f"hydra.run.dir={tmp_path}")
     assert done.returncode == 0, done.stderr[-2000:]
     _, rows = read_rows(tmp_path / "metrics.csv")
-    for capability in stored_capabilities():
-        _, golden = read_rows(golden_file(capability))
+    for kind in stored_kinds():
+        _, golden = read_rows(golden_file(kind))
         assert "1:train/reward_mean" in cross_machine_differences(rows, golden)
