@@ -1,0 +1,136 @@
+"""The recipe ladder (issue 29): each rung's test lengths and meals against frames and
+against training hours, and whether its update moves the policy.
+
+    python -m neural_homeostat.experiments.ladder runs=inprogress/ladder out=inprogress/ladder
+
+``runs`` is a folder of rung runs, one folder each, named ``<rung>_<task>_<reward>_s<seed>``
+(``b_trp_shaped_s1000``: rung b, TRP shaped, seed 1000), as ``train.py`` wrote them or
+as ``neural_homeostat.runs.snapshot`` copied them. Writes into ``out``:
+
+- ``ladder.csv``: per run and test run (``eval.interval``), the frames, the training
+  hours so far (collection and update, test runs left out: they measure, they do not
+  train), the mean test length and the meals per test episode;
+- ``ladder_runs.csv``: per run, its latest test length and meals, the frames and hours,
+  and the share of iterations of its last two thirds whose whole-update KL
+  (``update/kl``) lies in ``[0.005, 0.03]`` (empty for runs logged before that column);
+- ``ladder.png``: test length and meals against frames and against hours, a line per run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import sys
+from pathlib import Path
+from typing import Optional, Sequence
+
+import pandas as pd
+
+from neural_homeostat.cli import UsageError, parse_args, run_main
+from neural_homeostat.runs.read import find_run_dirs, read_metrics
+
+NAME = re.compile(r"^(?P<rung>[a-z0-9]+)_(?P<task>[a-z0-9]+)_(?P<reward>[a-z]+)_s(?P<seed>\d+)$")
+"""A rung run's folder name."""
+
+KL_BAND = (0.005, 0.03)
+"""The whole-update KL of a healthy update (issue 29's target)."""
+
+
+@dataclasses.dataclass
+class LadderConfig:
+    """Curves and table of the recipe ladder's runs."""
+
+    runs: str = "inprogress/ladder"
+    """The folder of rung runs (``<rung>_<task>_<reward>_s<seed>``)."""
+    out: Optional[str] = None
+    """Where ladder.csv, ladder_runs.csv and ladder.png go (default: ``runs``)."""
+
+
+def _meals(metrics: pd.DataFrame) -> pd.Series:
+    eaten = [c for c in metrics.columns if c.startswith("eval/eaten_") and c.endswith("_mean")]
+    return metrics[eaten].sum(axis=1)
+
+
+def kl_share(metrics: pd.DataFrame) -> float:
+    """The share of the last two thirds of the iterations with ``update/kl`` in
+    :data:`KL_BAND`; NaN without that column."""
+    if "update/kl" not in metrics.columns:
+        return math.nan
+    tail = metrics["update/kl"].iloc[len(metrics) // 3:].dropna()
+    if tail.empty:
+        return math.nan
+    return float(tail.between(*KL_BAND).mean())
+
+
+def read_ladder(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(per test run rows, per run rows) of the rung runs under ``folder``."""
+    points, runs = [], []
+    for path in find_run_dirs(folder):
+        match = NAME.match(path.name)
+        if match is None:
+            continue
+        metrics = read_metrics(path / "metrics.csv")
+        if metrics.empty:
+            continue
+        hours = (metrics["train/time_collect_s"] + metrics["train/time_update_s"]).cumsum() / 3600
+        tested = metrics["eval/length_mean"].notna()
+        name = dict(match.groupdict(), run=path.name)
+        for i in metrics.index[tested]:
+            points.append({**name, "frames": int(metrics.at[i, "frames"]),
+                           "hours": float(hours[i]),
+                           "test_length": float(metrics.at[i, "eval/length_mean"]),
+                           "meals": float(_meals(metrics).at[i])})
+        last = metrics.index[tested][-1] if tested.any() else None
+        runs.append({**name, "iterations": int(metrics["iteration"].iloc[-1]),
+                     "frames": int(metrics["frames"].iloc[-1]),
+                     "hours": float(hours.iloc[-1]),
+                     "latest_test_length": (math.nan if last is None else
+                                            float(metrics.at[last, "eval/length_mean"])),
+                     "latest_meals": math.nan if last is None else float(_meals(metrics).at[last]),
+                     "kl_in_band_last_two_thirds": kl_share(metrics)})
+    return pd.DataFrame(points), pd.DataFrame(runs)
+
+
+def draw(points: pd.DataFrame, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharey="row")
+    for run, group in points.groupby("run"):
+        for col, x in enumerate(("frames", "hours")):
+            for row, y in enumerate(("test_length", "meals")):
+                axes[row, col].plot(group[x], group[y], marker="o", label=run)
+    for col, label in enumerate(("frames (environment steps)",
+                                 "training hours (collection + update)")):
+        axes[1, col].set_xlabel(label)
+    axes[0, 0].set_ylabel("mean test length (control steps)")
+    axes[1, 0].set_ylabel("meals per test episode")
+    axes[0, 1].legend(fontsize=7)
+    fig.suptitle("Recipe ladder (issue 29): one line per rung run")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str]) -> None:
+    cfg = parse_args(LadderConfig, argv)
+    folder = Path(cfg.runs)
+    if not folder.is_dir():
+        raise UsageError(f"runs={cfg.runs} is not a folder")
+    points, runs = read_ladder(folder)
+    if runs.empty:
+        raise UsageError(f"no rung runs (<rung>_<task>_<reward>_s<seed>) under {cfg.runs}")
+    out = Path(cfg.out or cfg.runs)
+    out.mkdir(parents=True, exist_ok=True)
+    points.to_csv(out / "ladder.csv", index=False)
+    runs.to_csv(out / "ladder_runs.csv", index=False)
+    if not points.empty:
+        draw(points, out / "ladder.png")
+    print(runs.to_string(index=False))
+    print(f"wrote {out / 'ladder.csv'}, {out / 'ladder_runs.csv'}"
+          + (f", {out / 'ladder.png'}" if not points.empty else ""))
+
+
+if __name__ == "__main__":
+    sys.exit(run_main(main))
