@@ -16,8 +16,9 @@ thread and interleaved (project, plain, project, plain, ...), for each size:
   (clip fraction, KL estimate, explained variance), the backward pass, norm clipping
   and the optimiser's step.
 
-Each figure is the median over ``repeats`` blocks of ``steps`` steps, in milliseconds
-of this thread's CPU time per step (one thread: the whole step's work); the ratio project / plain is what the project's step costs beyond its
+The two alternate step by step (project, plain, project, ...), ``steps x repeats``
+steps each; each figure is the median step, in milliseconds of this thread's CPU time
+(one thread: the whole step's work), with the quartiles in the JSON; the ratio project / plain is what the project's step costs beyond its
 arithmetic (the issue's target: at most 1.15 at 256 and 512 samples).
 """
 
@@ -42,10 +43,10 @@ class UpdateStepConfig:
 
     sizes: Tuple[int, ...] = (256, 512, 2048)
     """Minibatch sizes, in samples."""
-    steps: int = 20
-    """Steps per timed block."""
-    repeats: int = 7
-    """Blocks per size and implementation (interleaved); the median is reported."""
+    steps: int = 40
+    """Steps timed per size and implementation, times ``repeats``."""
+    repeats: int = 5
+    """Multiplies ``steps`` (kept for the command line of earlier versions)."""
     threads: int = 1
     """torch threads (training's ``threads.learn``)."""
     experiment: str = "fast"
@@ -117,18 +118,31 @@ def plain_step(learner, data, index, agent) -> dict[str, torch.Tensor]:
     return out
 
 
-def _time(fn, steps: int) -> float:
-    """Milliseconds of this thread's CPU time per call of ``fn`` (what the other
+def _cpu_ms(fn) -> float:
+    """Milliseconds of this thread's CPU time for one call of ``fn`` (what the other
     processes of a loaded machine inflate little, unlike wall time)."""
-    start = time.thread_time()
+    start = time.thread_time_ns()
+    fn()
+    return (time.thread_time_ns() - start) / 1e6
+
+
+def paired_times(project, plain, steps: int) -> tuple[list[float], list[float]]:
+    """``steps`` CPU times of each, alternating one step of each (so that a change of
+    the machine's load falls on both alike)."""
+    times: tuple[list[float], list[float]] = ([], [])
     for _ in range(steps):
-        fn()
-    return (time.thread_time() - start) / steps * 1e3
+        times[0].append(_cpu_ms(project))
+        times[1].append(_cpu_ms(plain))
+    return times
 
 
 def run(cfg: UpdateStepConfig) -> dict:
     from neural_homeostat.training import factories
-    from neural_homeostat.training.update import StepOptions, minibatch_step
+    from neural_homeostat.training import update
+    minibatch_step = update.minibatch_step
+    # An older checkout (PYTHONPATH=<checkout>, for an A/B comparison) reads the agent
+    # in every step; this one reads it once per update, as ppo_update does.
+    read_once = getattr(update, "StepOptions", None)
 
     torch.set_num_threads(int(cfg.threads))
     agent = _agent(cfg)
@@ -136,22 +150,20 @@ def run(cfg: UpdateStepConfig) -> dict:
     learner = factories.make_learner(agent, cfg.obs_dim, cfg.action_dim,
                                      torch.device("cpu"))
     generator = torch.Generator().manual_seed(cfg.seed)
-    options = StepOptions.of(agent)  # read once per update, as ppo_update does
+    options = read_once.of(agent) if read_once else agent
     rows = []
     for n in cfg.sizes:
         data = synthetic_batch(learner, n, cfg.obs_dim, generator)
         index = torch.randperm(n, generator=generator)
         project = lambda: minibatch_step(data, index, learner, options)  # noqa: E731
         plain = lambda: plain_step(learner, data, index, agent)  # noqa: E731
-        for fn in (project, plain):  # warm-up
-            _time(fn, 3)
-        times = {"project": [], "plain": []}
-        for _ in range(cfg.repeats):
-            times["project"].append(_time(project, cfg.steps))
-            times["plain"].append(_time(plain, cfg.steps))
-        p, q = statistics.median(times["project"]), statistics.median(times["plain"])
+        paired_times(project, plain, 5)  # warm-up
+        ours, theirs = paired_times(project, plain, cfg.steps * cfg.repeats)
+        p, q = statistics.median(ours), statistics.median(theirs)
+        quartiles = [statistics.quantiles(x, n=4) for x in (ours, theirs)]
         rows.append({"samples": n, "project_ms": p, "plain_ms": q, "ratio": p / q,
-                     "project_all_ms": times["project"], "plain_all_ms": times["plain"]})
+                     "project_quartiles_ms": [quartiles[0][0], quartiles[0][2]],
+                     "plain_quartiles_ms": [quartiles[1][0], quartiles[1][2]]})
     return {"experiment": cfg.experiment, "threads": cfg.threads, "steps": cfg.steps,
             "repeats": cfg.repeats, "machine": platform.processor() or platform.machine(),
             "cpu_capability": torch.backends.cpu.get_cpu_capability(),
@@ -160,7 +172,8 @@ def run(cfg: UpdateStepConfig) -> dict:
 
 def format_table(res: dict) -> str:
     lines = [f"one PPO minibatch step, experiment={res['experiment']}, "
-             f"{res['threads']} thread(s), median of {res['repeats']} x {res['steps']} steps",
+             f"{res['threads']} thread(s), median of {res['repeats'] * res['steps']} "
+             "steps each, alternating, in thread CPU time",
              f"{'samples':>8} {'project ms':>11} {'plain ms':>9} {'ratio':>6}"]
     for r in res["rows"]:
         lines.append(f"{r['samples']:>8} {r['project_ms']:>11.2f} {r['plain_ms']:>9.2f} "
