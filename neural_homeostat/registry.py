@@ -106,20 +106,27 @@ def make_config(name: str, **overrides: Any):
     """The task's config with ``overrides`` applied (physics fields are accepted flat)."""
     if name not in TASKS:
         raise ValueError(f"unknown task {name!r}; choose one of {task_names()}")
-    config_cls = TASKS[name].config
-    fields = {f.name for f in dataclasses.fields(config_cls)}
+    config = replace_fields(TASKS[name].config(), **overrides)
+    validate_config(config)
+    return config
+
+
+def replace_fields(config: Any, **overrides: Any) -> Any:
+    """``config`` (a task's config dataclass) with ``overrides`` set: its own fields,
+    and the fields of its ``physics`` given flat (``integrator="euler"``). Not
+    validated. Raises TypeError for an option the config does not have."""
+    fields = {f.name for f in dataclasses.fields(config)}
     physics_fields = {f.name for f in dataclasses.fields(PhysicsConfig)}
     flat = {k: v for k, v in overrides.items() if k in fields}
     phys = {k: v for k, v in overrides.items() if k in physics_fields and k not in fields}
     unknown = set(overrides) - set(flat) - set(phys)
     if unknown:
-        raise TypeError(f"unknown option(s) {sorted(unknown)} for task {name!r}; "
-                        f"valid: {sorted(fields | physics_fields)}")
-    config = config_cls(**flat)
+        raise TypeError(f"unknown option(s) {sorted(unknown)} for task "
+                        f"{config.name!r}; valid: {sorted(fields | physics_fields)}")
+    config = dataclasses.replace(config, **flat)
     if phys:
         config = dataclasses.replace(
             config, physics=dataclasses.replace(config.physics, **phys))
-    validate_config(config)
     return config
 
 
@@ -131,7 +138,7 @@ def make_task(name: str, reward: str | RewardConfig = "shaped", **overrides: Any
         config = make_config(name, **overrides)
     else:
         if overrides:
-            config = dataclasses.replace(config, **overrides)
+            config = replace_fields(config, **overrides)
         validate_config(config)
     if isinstance(reward, str):
         reward = RewardConfig.named(reward)

@@ -184,6 +184,8 @@ BAD_COMMAND_LINES = [
     (("experiment=tiny", "agent.gamma=1.5"), "agent.gamma"),
     (("experiment=tiny", "agent.minibatch_size=7"), "agent.minibatch_size"),
     (("experiment=tiny", "env.climate=rainy"), "climate"),
+    (("experiment=tiny", "env.physics.integrator=leapfrog"),
+     "env.physics.integrator must be one of rk4, euler, implicitfast, implicit"),
     (("experiment=tiny", "seed=abc"), "seed"),
     (("experiment=tiny", "env.nutrient_gain=nan"), "env.nutrient_gain must be >= 0"),
     (("experiment=tiny", "env.nutrient_decay=inf"), "env.nutrient_decay must be >= 0"),

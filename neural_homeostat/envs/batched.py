@@ -14,6 +14,7 @@ where they are, and the walker owns every degree of freedom of the model, so
 
 from __future__ import annotations
 
+import copy
 import os
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Mapping
@@ -26,6 +27,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
 from neural_homeostat.composer.tasks.base import PHYSICS_WARNINGS
+from neural_homeostat.composer.tasks.config import integrator_name
 from neural_homeostat.envs import specs
 from neural_homeostat.envs.episodes import count_step, step_limit, step_outcome
 from neural_homeostat.homeostasis.actions import ActionGate
@@ -38,6 +40,11 @@ from neural_homeostat.registry import load
 
 _BADQACC, _BADQVEL, _BADQPOS = PHYSICS_WARNINGS
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+MJ_INTEGRATORS = {"rk4": mujoco.mjtIntegrator.mjINT_RK4,
+                  "euler": mujoco.mjtIntegrator.mjINT_EULER,
+                  "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+                  "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT}
+"""MuJoCo's ``opt.integrator`` of each name of ``PhysicsConfig.integrator``."""
 """The part of ``MjData`` that determines the next steps (state, controls, forces,
 warm start)."""
 
@@ -119,6 +126,12 @@ class BatchedHomeostatEnv(EnvBase):
     environments) or ``"physics_error"``: each such slot steps as a slot whose physics
     diverged (motors at zero, reward 0, the episode ends, ``physics_error`` set), and a
     warning is logged the first time.
+
+    Every slot steps the task's compiled model, on the integrator of the task's
+    ``physics.integrator``, unless :meth:`set_slot_integrators` gives slots others
+    (copies of the model that differ in ``opt.integrator`` only; the training recipe's
+    carry-over options, ``training.integrators``). Resets, and so initial states, are
+    the task's whatever a slot's integrator.
     """
 
     def __init__(self, task: str, reward: RewardConfig, num_envs: int = 1,
@@ -170,6 +183,11 @@ class BatchedHomeostatEnv(EnvBase):
         self._food_kind = self._task.food_kind
         self._points = self._task.lattice
         self._data = [mujoco.MjData(self._model) for _ in range(num_envs)]
+        self._task_integrator = integrator_name(cfg.physics.integrator)
+        self._models = {self._task_integrator: self._model}
+        """The model of each integrator a slot has used, by name."""
+        self._slot_models = [self._model] * num_envs
+        self._slot_integrators = [self._task_integrator] * num_envs
         # Views into each MjData's own buffers (they never move): no lookups per step.
         self._views = [(d.ctrl, d.qpos, d.qvel, d.warning.number) for d in self._data]
         self._world = self._task.world
@@ -238,6 +256,33 @@ class BatchedHomeostatEnv(EnvBase):
         """The composer env whose compiled model the slots share and whose reset they
         use (its physics holds the last slot reset, not a live slot: read its specs)."""
         return self._composer
+
+    @property
+    def slot_integrators(self) -> list[str]:
+        """The integrator each slot steps with (names of ``PhysicsConfig.integrator``,
+        lower case)."""
+        return list(self._slot_integrators)
+
+    def set_slot_integrators(self, names: str | list[str]) -> None:
+        """Steps slot ``i`` with integrator ``names[i]`` from the next step on (one
+        name: every slot). The timestep, the substeps and every other field of the
+        model stay the task's; the slots' states carry over unchanged.
+
+        Raises:
+          ValueError: an unknown integrator, or not one name per slot.
+        """
+        if isinstance(names, str):
+            names = [names] * self.num_envs
+        keys = [integrator_name(n) for n in names]
+        if len(keys) != self.num_envs:
+            raise ValueError(f"set_slot_integrators needs {self.num_envs} names, "
+                             f"got {len(keys)}")
+        for key in set(keys) - set(self._models):
+            model = copy.copy(self._model)
+            model.opt.integrator = MJ_INTEGRATORS[key]
+            self._models[key] = model
+        self._slot_models = [self._models[k] for k in keys]
+        self._slot_integrators = keys
 
     @property
     def body(self) -> BodyState:
@@ -385,11 +430,11 @@ class BatchedHomeostatEnv(EnvBase):
                     diverged: np.ndarray) -> None:
         """Steps slots ``lo..hi-1`` (``mj_step`` releases the GIL, so chunks can run in
         threads: every slot owns its ``MjData`` and its rows of the arrays)."""
-        model, substeps = self._model, self._cfg.physics.substeps
+        models, substeps = self._slot_models, self._cfg.physics.substeps
         for i in range(lo, hi):
             d, (ctrl, qpos, qvel, warnings) = self._data[i], self._views[i]
             ctrl[:] = motors[i]
-            mujoco.mj_step(model, d, substeps)
+            mujoco.mj_step(models[i], d, substeps)
             self._qpos[i] = qpos
             self._qvel[i] = qvel
             if warnings[_BADQACC] or warnings[_BADQVEL] or warnings[_BADQPOS]:

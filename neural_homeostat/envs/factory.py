@@ -9,7 +9,6 @@ the environment; the fast collector and the experiments call the same function.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any, Mapping
 
 import torch
@@ -91,10 +90,10 @@ def make_env(task: str, reward: RewardConfig, num_envs: int = 1, seed: int = 0,
     overrides = dict(task_overrides or {})
     if backend == "warp":
         from neural_homeostat.envs.warp_env import WarpHomeostatEnv
-        from neural_homeostat.registry import make_config
+        from neural_homeostat.registry import make_config, replace_fields
         if overrides:
             config = (make_config(task, **overrides) if config is None
-                      else dataclasses.replace(config, **overrides))
+                      else replace_fields(config, **overrides))
         # Not a TorchRL EnvBase: the fast collector drives its array interface, and
         # maps the policy's unit-box actions itself (unit_actions).
         return WarpHomeostatEnv(task, reward, num_envs=num_envs, seed=seed,

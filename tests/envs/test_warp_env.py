@@ -134,3 +134,18 @@ def test_the_env_state_round_trips(env):
     torch.testing.assert_close(a[specs.INTEROCEPTION], b[specs.INTEROCEPTION])
     torch.testing.assert_close(a[specs.OBSERVATION], b[specs.OBSERVATION], atol=1e-5,
                                rtol=0)
+
+
+@pytest.mark.parametrize("name", ["euler", "implicitfast"])
+def test_the_warp_model_takes_the_integrator_of_the_config(name):
+    import mujoco
+
+    import neural_homeostat
+    from neural_homeostat.envs.batched import MJ_INTEGRATORS
+
+    config = neural_homeostat.make_config("trp", integrator=name)
+    env = WarpHomeostatEnv("trp", PAPER_REWARDS["shaped"], num_envs=2, seed=2,
+                           device="cpu", config=config)
+    assert env.physics.mj_model.opt.integrator == MJ_INTEGRATORS[name]
+    assert int(env.physics.model.opt.integrator) == int(MJ_INTEGRATORS[name])
+    assert MJ_INTEGRATORS[name] != mujoco.mjtIntegrator.mjINT_RK4

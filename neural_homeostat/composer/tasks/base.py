@@ -18,6 +18,7 @@ from dm_control import composer
 from dm_control.composer.observation import observable
 
 from neural_homeostat.composer.props.food import FoodBall
+from neural_homeostat.composer.tasks.config import INTEGRATORS, integrator_name
 from neural_homeostat.composer.walkers.low_gear_ant import LowGearAnt
 from neural_homeostat.homeostasis import foraging
 from neural_homeostat.homeostasis.actions import ActionGate
@@ -85,7 +86,7 @@ class HomeostaticForagingTask(composer.Task):
 
         phys = config.physics
         self._arena.mjcf_model.option.set_attributes(
-            integrator=phys.integrator, cone=phys.cone,
+            integrator=INTEGRATORS[integrator_name(phys.integrator)], cone=phys.cone,
             noslip_iterations=phys.noslip_iterations)
         self.set_timesteps(control_timestep=phys.timestep * phys.substeps,
                            physics_timestep=phys.timestep)

@@ -125,6 +125,31 @@ def check_values(config: Any, prefix: str = "") -> None:
             raise ValueError(f"{prefix}{err}") from None
 
 
+INTEGRATORS: dict[str, str] = {"rk4": "RK4", "euler": "Euler",
+                               "implicitfast": "implicitfast", "implicit": "implicit"}
+"""MuJoCo's integrators, by the name :attr:`PhysicsConfig.integrator` takes (in any
+case), each with the spelling of MJCF's ``<option integrator=...>``. ``rk4`` is the
+paper's (and Gym's Ant's); MuJoCo's own default is ``euler``."""
+
+
+def integrator_name(value: str) -> str:
+    """The key of :data:`INTEGRATORS` a value of :attr:`PhysicsConfig.integrator` names
+    (``"RK4"`` -> ``"rk4"``). Raises ValueError for another name."""
+    key = str(value).lower()
+    if key not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)} "
+                         f"(MuJoCo's), got {value!r}")
+    return key
+
+
+def _integrator(name: str, value: Any) -> None:
+    try:
+        integrator_name(value)
+    except ValueError:
+        raise ValueError(f"{name} must be one of {', '.join(INTEGRATORS)} (MuJoCo's "
+                         f"integrators), got {value!r}") from None
+
+
 @dataclasses.dataclass
 class PhysicsConfig:
     """Time stepping. ``control_timestep = timestep * substeps`` (0.05 s, 20 Hz)."""
@@ -133,8 +158,13 @@ class PhysicsConfig:
     """Physics timestep, in seconds."""
     substeps: int = declared(5, ge=1)
     """Physics steps per control step."""
-    integrator: str = "RK4"
-    """MuJoCo integrator name."""
+    integrator: str = declared("RK4", _integrator)
+    """MuJoCo's integrator, one of :data:`INTEGRATORS` in any case (``env.physics.
+    integrator=euler``): ``rk4``, the paper's, evaluates the dynamics four times a
+    physics step; ``euler``, ``implicitfast`` and ``implicit`` once (about 3.7 x the
+    raw rate, ``docs/integrators.md``). The timestep and substeps stay as they are.
+    The default keeps MJCF's spelling ``RK4``, as every committed run's
+    ``config.yaml`` holds it."""
     cone: str = "pyramidal"
     """Friction cone. MuJoCo's default, as in the reference (composer arenas use
     elliptic cones with noslip, which cost 8x the physics time)."""
