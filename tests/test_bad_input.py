@@ -30,11 +30,15 @@ CASES = [
     ("rollout", ["nonsense"], "key=value"),
     ("rollout", ["colour=blue"], "colour"),
     ("rollout", ["options.time_limit=0"], "time_limit must be > 0"),
+    ("rollout", ["options.integrator=leapfrog"], "integrator must be one of rk4"),
     ("rollout", ["options.nutrient_init=5"], "nutrient_init (5) must be below"),
     ("diagnostics.bench", ["env=mars"], "mars"),
     ("diagnostics.bench", ["seconds=fast"], "seconds"),
     ("diagnostics.bench", [f"out={UNWRITABLE}/bench.json"], "out="),
     ("diagnostics.bench", ["speed=1"], "speed"),
+    ("diagnostics.integrators", ["integrators=rk4,verlet"], "verlet"),
+    ("diagnostics.integrators", ["tasks=mars"], "mars"),
+    ("diagnostics.integrators", [f"out={UNWRITABLE}/x"], "out="),
     ("experiments.evaluate", [f"run={MISSING_RUN}"], MISSING_RUN),
     ("experiments.evaluate", ["episodes=many"], "episodes"),
     ("experiments.evaluate", [f"run={MISSING_RUN}", f"out={UNWRITABLE}"], "out="),
@@ -65,6 +69,11 @@ CASES = [
     ("experiments.trace", [f"run={MISSING_RUN}", "exploration=bogus"], "bogus"),
     ("experiments.perturbation", [f"run={MISSING_RUN}", "exploration=bogus"], "bogus"),
     ("experiments.evaluate", [f"run={MISSING_RUN}", "exploration=bogus"], "bogus"),
+    ("experiments.clamping", [f"run={MISSING_RUN}", "integrator=verlet"], "verlet"),
+    ("experiments.choice", [f"run={MISSING_RUN}", "integrator=verlet"], "verlet"),
+    ("experiments.trace", [f"run={MISSING_RUN}", "integrator=verlet"], "verlet"),
+    ("experiments.perturbation", [f"run={MISSING_RUN}", "integrator=verlet"], "verlet"),
+    ("experiments.evaluate", [f"run={MISSING_RUN}", "integrator=verlet"], "verlet"),
 ]
 
 

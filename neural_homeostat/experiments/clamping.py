@@ -95,6 +95,9 @@ class ClampingConfig:
     """Seed of the environments, of the food layouts and of the action sampling."""
     exploration: str = "random"
     """random (sampled actions), mean or mode."""
+    integrator: str = "rk4"
+    """MuJoCo's integrator of the environments (``env.physics.integrator``'s names):
+    rk4, the paper's physics, whatever the agent trained on."""
     out: str = "results/clamping"
     """Output folder."""
     progress: bool = True
@@ -139,7 +142,7 @@ def trp_trials(agent: Agent, cfg: ClampingConfig, bar=None, part: int = 0,
     seed = part_seed(cfg.seed, part)
     clamp = ClampInteroception(agent.n_intero, torch.full((n, agent.n_intero), math.nan))
     env = agent.make_env(n, seed=seed, transforms=[clamp], n_blue=cfg.n_blue,
-                         n_red=cfg.n_red)
+                         n_red=cfg.n_red, integrator=cfg.integrator)
     base = env.base_env
     n_food = base.food_xy.shape[1]
     rng = np.random.RandomState(seed)
@@ -346,7 +349,8 @@ def run_thermal(agents: Sequence[Agent], cfg: ClampingConfig, out: Path
 
     with common.progress(cfg.steps * len(agents), "thermal clamping", cfg.progress) as bar:
         arrays = thermal_conditions(agents, clamp, len(values), cfg.runs, cfg.steps,
-                                    cfg.seed, cfg.exploration, cfg.climate, bar)
+                                    cfg.seed, cfg.exploration, cfg.climate, bar,
+                                    cfg.integrator)
     np.savez_compressed(
         out / results.THERMAL_FILE, **arrays, values=np.asarray(values),
         labels=np.asarray([condition_label(v) for v in values]),

@@ -23,11 +23,16 @@ COMMAND_FILE = "command.json"
 
 def check_options(cfg: Any) -> Any:
     """Checks a command's choice options before anything is loaded or written (an
-    ``exploration`` field, where the command has one); returns ``cfg``."""
+    ``exploration`` and an ``integrator`` field, where the command has them); returns
+    ``cfg``."""
     exploration = getattr(cfg, "exploration", None)
     if exploration is not None:
         from neural_homeostat.experiments.driving.agent import exploration_type
         exploration_type(exploration)
+    integrator = getattr(cfg, "integrator", None)
+    if integrator is not None:
+        from neural_homeostat.composer.tasks.config import integrator_name
+        integrator_name(integrator)
     return cfg
 
 

@@ -54,6 +54,9 @@ class EvaluateConfig:
     """Seed of the environments and of the action sampling."""
     exploration: str = "random"
     """random (sampled actions, the paper's), mean or mode."""
+    integrator: str = "rk4"
+    """MuJoCo's integrator of the environments (``env.physics.integrator``'s names):
+    rk4, the paper's physics, whatever the agent trained on."""
     out: str = "results/evaluate"
     """Output folder."""
     progress: bool = True
@@ -92,7 +95,8 @@ def evaluate_agent(cfg: EvaluateConfig) -> dict[str, Any]:
     clock = common.Stopwatch()
     agent = load_agent(cfg.run)
     out = common.prepare_out(cfg.out)
-    env = agent.make_env(cfg.episodes, seed=cfg.seed, max_episode_steps=cfg.max_steps)
+    env = agent.make_env(cfg.episodes, seed=cfg.seed, max_episode_steps=cfg.max_steps,
+                         integrator=cfg.integrator)
     torch.manual_seed(cfg.seed)
     with common.progress(cfg.max_steps, f"evaluate {agent.name}", cfg.progress) as bar:
         result = run_episodes(env, _Ticking(agent.policy(cfg.exploration), bar),
@@ -102,7 +106,8 @@ def evaluate_agent(cfg: EvaluateConfig) -> dict[str, Any]:
     payload = {"agent": str(agent.source), "task": agent.task,
                "reward": agent.reward.name, "iteration": agent.iteration,
                "episodes_run": cfg.episodes, "max_steps": cfg.max_steps,
-               "exploration": cfg.exploration, "seed": cfg.seed,
+               "exploration": cfg.exploration, "integrator": cfg.integrator,
+               "seed": cfg.seed,
                "metrics": result.metrics(), "episodes": result.episodes()}
     common.write_json(out / results.EVAL_FILE, payload)
     episodes = pd.DataFrame([{**{k: v for k, v in e.items() if k != "eaten"},

@@ -59,6 +59,9 @@ class PerturbationConfig:
     """Seed of the environments and of the action sampling."""
     exploration: str = "random"
     """random (sampled actions), mean or mode."""
+    integrator: str = "rk4"
+    """MuJoCo's integrator of the environments (``env.physics.integrator``'s names):
+    rk4, the paper's physics, whatever the agent trained on."""
     out: str = "results/perturbation"
     """Output folder."""
     progress: bool = True
@@ -90,7 +93,8 @@ def perturbation(cfg: PerturbationConfig) -> dict[str, Any]:
 
     with common.progress(cfg.steps * len(agents), "perturbation", cfg.progress) as bar:
         arrays = thermal_conditions(agents, kick, len(deltas), cfg.runs, cfg.steps,
-                                    cfg.seed, cfg.exploration, cfg.climate, bar)
+                                    cfg.seed, cfg.exploration, cfg.climate, bar,
+                                    cfg.integrator)
     np.savez_compressed(
         out / results.PERTURBATION_FILE, **arrays, delta_celsius=np.asarray(deltas),
         joules=joules, labels=np.asarray([condition_label(d) for d in deltas]),

@@ -47,6 +47,9 @@ class TraceConfig:
     """Seed of the environment and of the action sampling."""
     exploration: str = "random"
     """random (sampled actions), mean or mode."""
+    integrator: str = "rk4"
+    """MuJoCo's integrator of the environments (``env.physics.integrator``'s names):
+    rk4, the paper's physics, whatever the agent trained on."""
     out: str = "results/trace"
     """Output folder."""
     progress: bool = True
@@ -72,7 +75,7 @@ def run_trace(cfg: TraceConfig) -> dict[str, Any]:
     clock = common.Stopwatch()
     agent = load_agent(cfg.run)
     out = common.prepare_out(cfg.out)
-    env = agent.make_env(1, seed=cfg.seed)
+    env = agent.make_env(1, seed=cfg.seed, integrator=cfg.integrator)
     torch.manual_seed(cfg.seed)
     with common.progress(cfg.steps, f"trace {agent.name}", cfg.progress) as bar:
         raw = record(env, agent.policy(cfg.exploration), cfg.steps, bar)

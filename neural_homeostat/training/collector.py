@@ -191,6 +191,16 @@ class BatchCollector:
                                            device=self._ids_device)
         self._root = self._base.observation_arrays()
 
+    def set_slot_integrators(self, names: list[str]) -> None:
+        """Steps environment ``i`` with integrator ``names[i]`` from the next step on
+        (the batched env's :meth:`~neural_homeostat.envs.batched.BatchedHomeostatEnv.
+        set_slot_integrators`; the recipe's carry-over options)."""
+        setter = getattr(self._base, "set_slot_integrators", None)
+        if setter is None:
+            raise ValueError(f"{type(self._base).__name__} steps one integrator for "
+                             "every environment")
+        setter(names)
+
     def update_policy_weights_(self, *args, **kwargs) -> None:
         """Nothing to do: the collector uses the training process's policy itself."""
 

@@ -28,6 +28,7 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 
 from neural_homeostat.agents.loss import CRITIC_LOSSES
 from neural_homeostat.agents.models import ACTIVATIONS
+from neural_homeostat.composer.tasks.config import INTEGRATORS
 from neural_homeostat.envs.factory import BACKENDS
 from neural_homeostat.homeostasis.rewards import PAPER_REWARDS, REWARDS, RewardConfig
 from neural_homeostat.registry import TASKS, validate_config
@@ -60,6 +61,9 @@ CriticLoss = _Choice("CriticLoss", {name: name for name in CRITIC_LOSSES})
 
 EnvBackend = _Choice("EnvBackend", {name: name for name in BACKENDS})
 """How the environments are stepped (``neural_homeostat.envs.factory.BACKENDS``)."""
+
+Integrator = _Choice("Integrator", {name: name for name in INTEGRATORS})
+"""MuJoCo's integrators (``neural_homeostat.composer.tasks.config.INTEGRATORS``)."""
 
 
 class CollectorBackend(_Choice):
@@ -217,6 +221,17 @@ class CollectorConfig:
     """fast: this package's in-process collector over the batched env (the same batches
     as torchrl's Collector, without its per-step TensorDicts; needs workers <= 1 and
     env.backend=batched). torchrl: torchrl's Collector or MultiSyncCollector."""
+    rk4_from: Optional[float] = None
+    """Carry-over to the paper's physics: the fraction of the run, in [0, 1], after
+    which every training environment steps RK4, the first ``ceil(rk4_from *
+    iterations)`` iterations stepping ``env.physics.integrator`` (a cheap one:
+    ``env.physics.integrator=euler collector.rk4_from=0.7``); null: never
+    (``neural_homeostat.training.integrators``)."""
+    rk4_share: float = 0.0
+    """Carry-over to the paper's physics: the share of the training environments, in
+    [0, 1], that step RK4 throughout (the first ``round(rk4_share * num_envs)``), the
+    others ``env.physics.integrator``. Both options need collector.backend=fast and
+    env.backend=batched."""
 
 
 @dataclasses.dataclass
@@ -241,6 +256,12 @@ class EvalConfig:
     """Episodes per evaluation, run together as one batched environment."""
     max_steps: int = MISSING
     """Cap on an evaluation episode, in control steps."""
+    integrator: Optional[Integrator] = Integrator.rk4
+    """The integrator of the test runs: rk4, the paper's physics, whatever the
+    training integrator (``env.physics.integrator``), so a run trained on a cheap
+    integrator is tested, and its curve drawn, on the paper's physics; null: the
+    training integrator. Everything else (experiments, rollouts) steps the
+    integrator of the config it is given."""
 
 
 @dataclasses.dataclass
@@ -435,6 +456,7 @@ def validate(cfg: DictConfig) -> None:
     if c.frames_per_batch % a.minibatch_size:
         raise ConfigError(f"agent.minibatch_size ({a.minibatch_size}) must divide "
                           f"collector.frames_per_batch ({c.frames_per_batch})")
+    _check_carry_over(cfg)
     if c.max_episode_steps is not None and c.max_episode_steps < 1:
         raise ConfigError(f"collector.max_episode_steps must be >= 1 or null, got "
                           f"{c.max_episode_steps}")
@@ -463,6 +485,23 @@ def validate(cfg: DictConfig) -> None:
         raise ConfigError(str(err)) from None
 
 
+def _check_carry_over(cfg: DictConfig) -> None:
+    """``collector.rk4_from`` and ``rk4_share`` lie in [0, 1] and, when set, the
+    fast collector steps the batched env (whose slots can change integrator)."""
+    c = cfg.collector
+    if c.rk4_from is not None and not 0.0 <= c.rk4_from <= 1.0:
+        raise ConfigError(f"collector.rk4_from must lie in [0, 1] or be null, got "
+                          f"{c.rk4_from}")
+    if not 0.0 <= c.rk4_share <= 1.0:
+        raise ConfigError(f"collector.rk4_share must lie in [0, 1], got {c.rk4_share}")
+    if (c.rk4_from is not None or c.rk4_share > 0) and (
+            str(c.backend) != CollectorBackend.fast.value
+            or str(cfg.env.backend) != EnvBackend.batched.value):
+        raise ConfigError("collector.rk4_from and collector.rk4_share switch the "
+                          "integrator of the batched env's slots: they need "
+                          "collector.backend=fast and env.backend=batched")
+
+
 _OWN_CHECKS = ("env", "reward")
 """Sections whose values their own dataclasses check (the task config, RewardConfig)."""
 
@@ -482,6 +521,6 @@ def _check_finite(cfg: DictConfig, prefix: str = "") -> None:
 
 __all__ = ["Activation", "CheckpointConfig", "CollectorBackend", "CollectorConfig",
            "ConfigError", "CriticLoss", "Device", "ENV_SCHEMAS", "EnvBackend",
-           "EvalConfig", "LoggerConfig", "PPOConfig", "RewardName", "RewardSchema",
+           "EvalConfig", "Integrator", "LoggerConfig", "PPOConfig", "RewardName", "RewardSchema",
            "ThreadsConfig", "TrainConfig", "env_schema", "register_configs",
            "reward_config", "reward_schema", "task_config", "unknown_keys", "validate"]

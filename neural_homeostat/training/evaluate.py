@@ -20,6 +20,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from neural_homeostat.envs import specs
 from neural_homeostat.training import factories
+from neural_homeostat.training.integrators import eval_integrator
 from neural_homeostat.training.metrics import (END_CAP, END_DEATH, END_PHYSICS,
                                                classify_ends)
 from neural_homeostat.training.runtime import torch_threads
@@ -126,9 +127,11 @@ def nan_metrics(keys: Sequence[str]) -> dict[str, float]:
 
 def make_eval_env(cfg: DictConfig, env_root: int) -> EnvBase:
     """The evaluation environments (``cfg.eval.episodes`` of them), seeded once; each
-    evaluation reseeds them (:func:`test_runs`)."""
+    evaluation reseeds them (:func:`test_runs`). They step ``eval.integrator`` (the
+    paper's RK4 by default, whatever the training integrator)."""
     return factories.env_maker(cfg, evaluation=True)(
-        cfg.eval.episodes, derive_seed(env_root, Stream.EVAL_ENV), cfg.eval.max_steps)
+        cfg.eval.episodes, derive_seed(env_root, Stream.EVAL_ENV), cfg.eval.max_steps,
+        task_overrides={"integrator": eval_integrator(cfg)})
 
 
 def test_runs(done: int, cfg: DictConfig, eval_env, learner: factories.Learner,

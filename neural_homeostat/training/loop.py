@@ -30,7 +30,7 @@ from omegaconf import DictConfig
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from neural_homeostat.runs.lock import locked
-from neural_homeostat.training import factories
+from neural_homeostat.training import factories, integrators
 from neural_homeostat.training.config import task_config, validate
 from neural_homeostat.training.evaluate import (EvalResult, make_eval_env, nan_metrics,
                                                test_runs)
@@ -164,6 +164,7 @@ def iterate(k: int, cfg: DictConfig, collector, learner: factories.Learner,
     """Iteration ``k`` (0-based): seed, collect, update; its metrics row (eval/ NaN)."""
     lr = linear_lr(k, cfg.iterations, cfg.agent.lr, cfg.agent.lr_final)
     learner.set_lr(lr)
+    integrators.set_for_iteration(collector, k, cfg)
     if cfg.collector.reset_each_iteration:
         collector.set_seed(derive_seed(env_root, Stream.TRAIN_ENV, k))
         collector.reset()

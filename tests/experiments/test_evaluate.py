@@ -30,3 +30,31 @@ def test_evaluate_repeats_itself_for_a_seed(tiny_runs, tmp_path, command):
                        "progress=false") == 0
     a, b = (results.load_eval(tmp_path / n)["episodes"] for n in "ab")
     pd.testing.assert_frame_equal(a, b)
+
+
+def test_the_experiments_step_the_integrator_asked_for_and_rk4_by_default(
+        tiny_runs, tmp_path, command, monkeypatch):
+    import mujoco
+
+    from neural_homeostat.experiments import trace
+    from neural_homeostat.experiments.driving import agent as agent_module
+
+    built = []
+    real = agent_module.make_env
+
+    def spy(*args, **kwargs):
+        env = real(*args, **kwargs)
+        built.append(int(env.base_env._slot_models[0].opt.integrator))
+        return env
+    monkeypatch.setattr(agent_module, "make_env", spy)
+    common = (f"run={tiny_runs['trp']}", "progress=false")
+    assert command(evaluate.main, *common, "episodes=2", "max_steps=5",
+                   f"out={tmp_path / 'rk4'}") == 0
+    assert command(evaluate.main, *common, "episodes=2", "max_steps=5",
+                   "integrator=euler", f"out={tmp_path / 'euler'}") == 0
+    assert command(trace.main, *common, "steps=5", "integrator=implicitfast",
+                   f"out={tmp_path / 'trace'}") == 0
+    assert built == [int(mujoco.mjtIntegrator.mjINT_RK4),
+                     int(mujoco.mjtIntegrator.mjINT_EULER),
+                     int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)]
+    assert results.load_eval(tmp_path / "euler")["eval"]["integrator"] == "euler"

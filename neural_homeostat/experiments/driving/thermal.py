@@ -24,14 +24,17 @@ from neural_homeostat.experiments.driving.runner import first_episode_mask, reco
 
 def thermal_runs(agent: Agent, transforms: Sequence[Transform], n_conditions: int,
                  runs: int, steps: int, seed: int, exploration: str,
-                 climate: Optional[str], bar=None) -> dict[str, np.ndarray]:
-    """Records ``n_conditions * runs`` environments (condition-major) for ``steps``.
+                 climate: Optional[str], bar=None, integrator: str = "rk4"
+                 ) -> dict[str, np.ndarray]:
+    """Records ``n_conditions * runs`` environments (condition-major) for ``steps``,
+    stepped with ``integrator`` (the paper's RK4 by default).
 
     Returns arrays ``(C, R, T)``: ``temperature`` (true, normalised),
     ``temperature_celsius``, ``observed_temperature``, ``nutrient``, ``motor_rms`` and
     ``alive`` (False from a run's first death on; the other arrays hold NaN there).
     """
     overrides = {"climate": climate} if climate else {}
+    overrides["integrator"] = integrator
     env = agent.make_env(n_conditions * runs, seed=seed, transforms=transforms,
                          **overrides)
     torch.manual_seed(seed)
@@ -56,12 +59,13 @@ def thermal_runs(agent: Agent, transforms: Sequence[Transform], n_conditions: in
 def thermal_conditions(agents: Sequence[Agent],
                        transform: Callable[[Agent], Transform], n_conditions: int,
                        runs: int, steps: int, seed: int, exploration: str,
-                       climate: Optional[str], bar=None) -> dict[str, np.ndarray]:
+                       climate: Optional[str], bar=None, integrator: str = "rk4"
+                       ) -> dict[str, np.ndarray]:
     """:func:`thermal_runs` of every agent, its intervention ``transform(agent)``;
     the arrays ``(C, A * R, T)`` hold agent ``a``'s runs at ``a * R`` to ``(a + 1) * R``
     (:func:`agent_fields`' ``agent`` names each column's agent)."""
     parts = [thermal_runs(agent, [transform(agent)], n_conditions, runs, steps, seed,
-                          exploration, climate, bar) for agent in agents]
+                          exploration, climate, bar, integrator) for agent in agents]
     return {k: np.concatenate([p[k] for p in parts], axis=1) for k in parts[0]}
 
 
