@@ -28,7 +28,7 @@ import math
 import os
 import sys
 import time
-from typing import Optional, Sequence
+from typing import Any, Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -75,14 +75,20 @@ def nutrient_decay(cfg: CompareConfig) -> float:
     return cfg.decay_factor * NutrientModel.decay
 
 
-def _rollout(env, actions, episodes: int, max_steps: int, nq: int, xp) -> dict:
+def _rollout(env, actions, episodes: int, max_steps: int, nq: int, xp,
+             extras: Mapping[str, Callable[[dict], Any]] | None = None) -> dict:
     """Per-episode statistics of the first episode of every environment of ``env``
     (the batched env on numpy arrays or the warp env on tensors: ``xp``), stepped
-    with ``actions()`` until every first episode has ended."""
+    with ``actions()`` until every first episode has ended. Besides
+    :data:`QUANTITIES`: ``physics_errors`` (steps that were a physics error: 0 or 1
+    per episode) and, for each ``extras[name](out)`` (an ``(episodes,)`` array of a
+    step's output), its mean over the episode's steps."""
+    extras = dict(extras or {})
     env.reset_slots()
     obs = env.observation_arrays()["observation"]
     zeros = xp.zeros(episodes, dtype=xp.float64)
-    length, meals, height, speed = (zeros * 0 for _ in range(4))
+    length, meals, height, speed, errors = (zeros * 0 for _ in range(5))
+    sums = {name: zeros * 0 for name in extras}
     alive = zeros == 0
     start = time.perf_counter()
     for t in range(max_steps):
@@ -94,12 +100,16 @@ def _rollout(env, actions, episodes: int, max_steps: int, nq: int, xp) -> dict:
         height = height + live * xp.astype(obs[:, 0], xp.float64)
         v = xp.astype(obs[:, nq - 2:nq + 1], xp.float64)
         speed = speed + live * xp.sqrt((v * v).sum(axis=-1))
+        errors = errors + live * xp.astype(out["physics_error"][:, 0], xp.float64)
+        for name, read in extras.items():
+            sums[name] = sums[name] + live * read(out)
         alive = alive & ~out["done"][:, 0]
         if t % 100 == 99 and not bool(alive.any()):  # a read of the device per 100
             break
     seconds = time.perf_counter() - start
     values = {"length": length, "meals": meals, "torso_height": height / length,
-              "torso_speed": speed / length}
+              "torso_speed": speed / length, "physics_errors": errors,
+              **{name: total / length for name, total in sums.items()}}
     values = {k: np.asarray(v.cpu() if hasattr(v, "cpu") else v, dtype=float)
               for k, v in values.items()}
     return {"values": values, "steps": t + 1, "seconds": seconds,

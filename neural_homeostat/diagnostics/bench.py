@@ -106,12 +106,13 @@ def with_paper_values(cfg: BenchConfig) -> BenchConfig:
         name: int(OmegaConf.select(paper, PAPER_VALUES[name])) for name in unset})
 
 
-def bench_raw(task_name: str, seconds: float, seed: int = 0) -> float:
-    """Control steps/s of bare ``mj_step(model, data, substeps)`` with random controls."""
+def bench_raw(task_name: str, seconds: float, seed: int = 0, **overrides) -> float:
+    """Control steps/s of bare ``mj_step(model, data, substeps)`` with random controls
+    (``overrides``: fields of the task's config, e.g. ``integrator="euler"``)."""
     import mujoco
     import neural_homeostat as nh
 
-    env = nh.load(task_name, seed=seed)
+    env = nh.load(task_name, seed=seed, **overrides)
     env.reset()
     model = env.physics.model.ptr
     data = mujoco.MjData(model)

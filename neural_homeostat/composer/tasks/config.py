@@ -161,8 +161,9 @@ class PhysicsConfig:
     integrator: str = declared("RK4", _integrator)
     """MuJoCo's integrator, one of :data:`INTEGRATORS` in any case (``env.physics.
     integrator=euler``): ``rk4``, the paper's, evaluates the dynamics four times a
-    physics step; ``euler``, ``implicitfast`` and ``implicit`` once (about 3.7 x the
-    raw rate, ``docs/integrators.md``). The timestep and substeps stay as they are.
+    physics step; ``euler``, ``implicitfast`` and ``implicit`` once (the measured
+    rates and what a policy carries from one to another: ``docs/integrators.md``).
+    The timestep and substeps stay as they are.
     The default keeps MJCF's spelling ``RK4``, as every committed run's
     ``config.yaml`` holds it."""
     cone: str = "pyramidal"
