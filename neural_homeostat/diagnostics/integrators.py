@@ -343,9 +343,20 @@ def format_table(res: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def merged(root: Path) -> dict[str, Any]:
+def _quantities(stage: str, task: str, values: dict[str, list]) -> list[str]:
+    """What a stage compares: the random policy's quantities (and the thermal
+    task's core temperature), every value of a transfer."""
+    if stage == "transfer":
+        return list(values)
+    return list(backend_compare.QUANTITIES) + (
+        ["temperature_c"] if "temperature_c" in values else [])
+
+
+def merged(root: Path, max_z: float = 2.0) -> dict[str, Any]:
     """The stages of every ``integrators.json`` under ``root``, merged (the later file
-    wins a (stage, task, integrator) both hold), and the machines they name."""
+    wins a (stage, task, integrator) both hold), and the machines they name. The
+    comparisons are recomputed from the per-episode values (a part stopped before
+    its last integrator holds them without the comparison)."""
     res: dict[str, Any] = {"machines": [], "sources": []}
     for path in sorted(root.rglob(JSON_FILE)):
         part = json.loads(path.read_text())
@@ -357,8 +368,19 @@ def merged(root: Path) -> dict[str, Any]:
         for stage in ("bench", "random", "transfer"):
             for task, by in part.get(stage, {}).items():
                 into = res.setdefault(stage, {}).setdefault(task, {})
-                into.update({n: v for n, v in by.items() if not n.startswith("_")
-                             and (stage == "bench" or "quantities" in v)})
+                if stage == "bench":
+                    into.update(by)
+                    continue
+                raw = by.get("_values", {})
+                if "rk4" not in raw:
+                    continue
+                ref = {k: np.asarray(v) for k, v in raw["rk4"].items()}
+                for name, v in by.items():
+                    if name.startswith("_") or name not in raw:
+                        continue
+                    mine = {k: np.asarray(x) for k, x in raw[name].items()}
+                    into[name] = {**v, "quantities": agreement(
+                        mine, ref, _quantities(stage, task, raw[name]), max_z)}
     return res
 
 
@@ -428,7 +450,7 @@ def main(argv: Sequence[str]) -> None:
     cfg = parse_args(IntegratorsConfig, argv)
     plan(dataclasses.replace(cfg, **QUICK) if cfg.quick else cfg)  # before any work
     if cfg.report:
-        text = markdown(merged(Path(cfg.out)))
+        text = markdown(merged(Path(cfg.out), cfg.max_z))
         (Path(cfg.out) / "summary.md").write_text(text + "\n")
         print(text)
         return

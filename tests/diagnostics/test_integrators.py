@@ -72,6 +72,12 @@ def test_bad_lists_are_refused_before_any_work(arg, message):
 def test_the_report_merges_the_parts_of_a_split_run_into_one_table(tmp_path):
     for part, stages in (("a", "bench"), ("b/random", "random")):
         integrators.main(["--quick", f"stages={stages}", f"out={tmp_path / part}"])
+    # As if stopped before its comparison: the per-episode values alone.
+    path = tmp_path / "b" / "random" / integrators.JSON_FILE
+    part = json.loads(path.read_text())
+    for name in ("rk4", "euler"):
+        del part["random"]["trp"][name]["quantities"]
+    path.write_text(json.dumps(part))
     integrators.main(["report=true", f"out={tmp_path}"])
     text = (tmp_path / "summary.md").read_text()
     assert "| trp | euler |" in text and "ratio to RK4" in text
