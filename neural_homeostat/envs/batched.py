@@ -40,13 +40,13 @@ from neural_homeostat.registry import load
 
 _BADQACC, _BADQVEL, _BADQPOS = PHYSICS_WARNINGS
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+"""The part of ``MjData`` that determines the next steps (state, controls, forces,
+warm start)."""
 MJ_INTEGRATORS = {"rk4": mujoco.mjtIntegrator.mjINT_RK4,
                   "euler": mujoco.mjtIntegrator.mjINT_EULER,
                   "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
                   "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT}
 """MuJoCo's ``opt.integrator`` of each name of ``PhysicsConfig.integrator``."""
-"""The part of ``MjData`` that determines the next steps (state, controls, forces,
-warm start)."""
 
 
 def available_cores() -> int:
