@@ -48,3 +48,12 @@ def test_the_minutes_quoted_for_experiment_quick_are_in_readmes_measured_figures
     quoted = re.findall(r"(\d+(?:\.\d+)?) min\b", quick)
     assert quoted and all(f"{m} min" in measured for m in quoted)
     assert "10 minutes" not in quick
+
+
+def test_the_integrator_figures_in_the_docs_are_those_of_the_committed_summary():
+    docs = (ROOT / "docs" / "integrators.md").read_text()
+    summary = (ROOT / "results" / "diagnostics" / "2026-12-19_amd-integrators"
+               / "summary.md").read_text().splitlines()
+    quoted = [line for line in docs.splitlines()
+              if line.startswith(("| trp |", "| thermal |"))]
+    assert quoted and all(line in summary for line in quoted)

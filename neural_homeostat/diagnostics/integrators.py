@@ -379,7 +379,8 @@ def merged(root: Path, max_z: float = 2.0) -> dict[str, Any]:
                     if name.startswith("_") or name not in raw:
                         continue
                     mine = {k: np.asarray(x) for k, x in raw[name].items()}
-                    into[name] = {**v, "quantities": agreement(
+                    into[name] = {**v, "decay_factor": part["config"]["decay_factor"],
+                                  "quantities": agreement(
                         mine, ref, _quantities(stage, task, raw[name]), max_z)}
     return res
 
@@ -401,15 +402,18 @@ def markdown(res: dict[str, Any]) -> str:
     for stage in ("random", "transfer"):
         if not res.get(stage):
             continue
+        decay = stage == "random"  # the transfer runs the agents' own task
         lines += [f"## {titles[stage]}", "",
-                  "| task | integrator | episodes | quantity | mean | RK4 mean | z | "
+                  "| task | integrator | episodes | " + ("nutrient decay (x the "
+                  "paper's) | " if decay else "") + "quantity | mean | RK4 mean | z | "
                   "within 2 SE | physics errors / 1e6 steps |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+                  "|---|---|---|" + ("---|" if decay else "") + "---|---|---|---|---|---|"]
         for task, by in res[stage].items():
             for name, v in by.items():
+                factor = f"{v.get('decay_factor', 1.0):g} | " if decay else ""
                 for q, r in v["quantities"].items():
                     lines.append(
-                        f"| {task} | {name} | {v['episodes']} | {q} | {r['mean']:.4g} "
+                        f"| {task} | {name} | {v['episodes']} | {factor}{q} | {r['mean']:.4g} "
                         f"| {r['rk4_mean']:.4g} | {r['z']:+.2f} | "
                         f"{'yes' if r['agrees'] else '**no**'} | "
                         f"{v['physics_errors_per_1e6']:.3g} |")
