@@ -163,3 +163,12 @@ def test_readme_is_a_front_page_that_links_every_page_of_docs():
     where_next = _section(README.read_text(), "## Where next")
     linked = {t.partition("#")[0] for t in LINK.findall(where_next)}
     assert {f"docs/{p.name}" for p in PAGES} <= linked
+
+
+def test_the_integrator_figures_in_the_docs_are_those_of_the_committed_summary():
+    docs = (ROOT / "docs" / "integrators.md").read_text()
+    summary = (ROOT / "results" / "diagnostics" / "2026-12-19_amd-integrators"
+               / "summary.md").read_text().splitlines()
+    quoted = [line for line in docs.splitlines()
+              if line.startswith(("| trp |", "| thermal |"))]
+    assert quoted and all(line in summary for line in quoted)

@@ -31,7 +31,7 @@ from omegaconf import DictConfig
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from neural_homeostat.runs.lock import locked
-from neural_homeostat.training import factories
+from neural_homeostat.training import factories, integrators
 from neural_homeostat.training.config import task_config, validate
 from neural_homeostat.training.evaluate import (EvalResult, make_eval_env, nan_metrics,
                                                test_runs)
@@ -168,6 +168,7 @@ def iterate(k: int, cfg: DictConfig, collector, learner: factories.Learner,
     else:
         lr = linear_lr(k, cfg.iterations, cfg.agent.lr, cfg.agent.lr_final)
         learner.set_lr(lr)
+    integrators.set_for_iteration(collector, k, cfg)
     if cfg.collector.reset_each_iteration:
         collector.set_seed(derive_seed(env_root, Stream.TRAIN_ENV, k))
         collector.reset()
