@@ -51,3 +51,34 @@ def interrupt_at(monkeypatch):
             return real(k, *args)
         patch.setattr(loop, "linear_lr", lr)
     return arm
+
+
+@pytest.fixture(scope="session")
+def shared_tiny_run(tmp_path_factory) -> Path:
+    """``python train.py experiment=tiny``'s finished run, trained once per session
+    (see ``tests/_fixtures.py``); read it only: ``tiny_run`` gives a copy to write in."""
+    from _fixtures import shared_tiny_run as trained
+
+    return trained(tmp_path_factory.getbasetemp())
+
+
+@pytest.fixture
+def tiny_run(shared_tiny_run, tmp_path) -> Path:
+    """A copy, at ``<tmp_path>/tiny/run``, of the finished tiny run: a test may resume
+    it, lock it or change its files."""
+    from _fixtures import copy_run
+
+    return copy_run(shared_tiny_run, tmp_path / "tiny" / "run")
+
+
+# Tests that share something outside their tmp_path run on one xdist worker, one at a
+# time (`--dist loadgroup`, setup.cfg): the Slurm cluster, MuJoCo Warp's kernel cache.
+_XDIST_GROUPS = (("test_slurm_launcher.py", "slurm"), ("test_warp_", "warp"))
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist reads the marks
+def pytest_collection_modifyitems(items):
+    for item in items:
+        for prefix, group in _XDIST_GROUPS:
+            if item.path.name.startswith(prefix):
+                item.add_marker(pytest.mark.xdist_group(group))

@@ -14,6 +14,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
+from _fixtures import run_train_in_process
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -135,7 +136,7 @@ def test_the_summary_after_a_run_is_in_train_log_and_its_figures_command_works(
 
 
 def test_a_misspelt_key_fails_at_start_up_naming_it(tmp_path):
-    done = run_train("experiment=tiny", "agent.epoch=3", f"hydra.run.dir={tmp_path}")
+    done = run_train_in_process("experiment=tiny", "agent.epoch=3", f"hydra.run.dir={tmp_path}")
     assert done.returncode != 0
     assert "agent.epoch" in done.stderr
     assert not (tmp_path / "metrics.csv").exists()
@@ -145,7 +146,7 @@ def test_device_cuda_without_a_gpu_is_one_error_line_naming_the_fix(tmp_path):
     import torch
     if torch.cuda.is_available():
         pytest.skip("this machine has a GPU")
-    done = run_train("experiment=tiny", "device=cuda", f"hydra.run.dir={tmp_path / 'r'}")
+    done = run_train_in_process("experiment=tiny", "device=cuda", f"hydra.run.dir={tmp_path / 'r'}")
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [
         "error: device=cuda but CUDA is not available here; use device=auto or device=cpu"]
@@ -153,7 +154,7 @@ def test_device_cuda_without_a_gpu_is_one_error_line_naming_the_fix(tmp_path):
 
 
 def test_resuming_without_a_checkpoint_prints_one_error_line(tmp_path):
-    done = run_train(f"resume={tmp_path}")
+    done = run_train_in_process(f"resume={tmp_path}")
     assert done.returncode == 2
     assert done.stderr.strip().splitlines()[-1].startswith("error: no checkpoint at")
     assert "Traceback" not in done.stderr
@@ -161,7 +162,7 @@ def test_resuming_without_a_checkpoint_prints_one_error_line(tmp_path):
 
 
 def test_resuming_a_missing_directory_creates_nothing(tmp_path):
-    done = run_train(f"resume={tmp_path / 'gone'}")
+    done = run_train_in_process(f"resume={tmp_path / 'gone'}")
     assert done.returncode == 2 and "no checkpoint at" in done.stderr
     assert not (tmp_path / "gone").exists()
 
@@ -200,19 +201,17 @@ BAD_COMMAND_LINES = [
 
 
 
-@pytest.fixture(scope="module")
-def finished_tiny_run(tmp_path_factory):
-    run = tmp_path_factory.mktemp("tiny") / "run"
-    done = run_train("experiment=tiny", f"hydra.run.dir={run}")
-    assert done.returncode == 0, done.stderr[-2000:]
-    return run
+@pytest.fixture
+def finished_tiny_run(tiny_run):
+    """A copy of the session's finished tiny run (``tests/conftest.py``)."""
+    return tiny_run
 
 
 @pytest.mark.parametrize("form", ["run", "checkpoints", "checkpoints/last.pt"])
 def test_resume_accepts_the_run_its_checkpoints_folder_or_its_checkpoint(
         finished_tiny_run, form):
     target = finished_tiny_run if form == "run" else finished_tiny_run / form
-    done = run_train(f"resume={target}")
+    done = run_train_in_process(f"resume={target}")
     assert done.returncode == 0, done.stderr[-2000:]
     assert "has completed all 2 iterations" in done.stderr + done.stdout
     assert not (finished_tiny_run / "checkpoints" / "resumed").exists()
@@ -221,7 +220,8 @@ def test_resume_accepts_the_run_its_checkpoints_folder_or_its_checkpoint(
 
 def test_resume_of_another_checkpoint_file_says_which_one_it_continues_from(
         finished_tiny_run):
-    done = run_train(f"resume={finished_tiny_run / 'checkpoints' / 'iter_00002.pt'}")
+    done = run_train_in_process(
+        f"resume={finished_tiny_run / 'checkpoints' / 'iter_00002.pt'}")
     assert done.returncode == 2
     assert done.stderr.strip().splitlines() == [
         "error: resume=" + str(finished_tiny_run / "checkpoints" / "iter_00002.pt")
@@ -234,6 +234,24 @@ def test_a_bad_command_line_is_one_error_line_and_exit_2_writing_nothing(tmp_pat
                                                                          named):
     if "env.backend=warp" in args:
         pytest.importorskip("mujoco_warp", reason="the warp backend's checks need it")
+    run_dir = tmp_path / "run"
+    done = run_train_in_process(*args, f"hydra.run.dir={run_dir}",
+                                f"hydra.sweep.dir={tmp_path / 'sweep'}")
+    assert done.returncode == 2, done.stderr[-2000:]
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), done.stderr
+    assert named in lines[0]
+    assert not run_dir.exists() and not (tmp_path / "sweep").exists()
+
+
+# the same, as the shell sees it: a real process, its stderr and its exit status
+SHELL_BAD_COMMAND_LINES = [BAD_COMMAND_LINES[i] for i in (0, 6, 14)]
+
+
+@pytest.mark.parametrize("args,named", SHELL_BAD_COMMAND_LINES,
+                         ids=[" ".join(a) for a, _ in SHELL_BAD_COMMAND_LINES])
+def test_a_bad_command_line_given_to_python_train_py_exits_2_with_one_stderr_line(
+        tmp_path, args, named):
     run_dir = tmp_path / "run"
     done = run_train(*args, f"hydra.run.dir={run_dir}",
                      f"hydra.sweep.dir={tmp_path / 'sweep'}", timeout=120)
@@ -254,7 +272,7 @@ def test_a_tiny_run_trains_the_three_resource_task(tmp_path):
 
 
 def test_cfg_job_prints_every_value_from_the_dataclasses():
-    done = run_train("--cfg", "job", "env=thermal", "reward=homeo",
+    done = run_train_in_process("--cfg", "job", "env=thermal", "reward=homeo",
                      "env.nutrient_decay=0.0003")
     assert done.returncode == 0, done.stderr[-2000:]
     cfg = yaml.safe_load(done.stdout)

@@ -6,20 +6,15 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
+from _fixtures import run_train_in_process
 
 
 def run_train(*args: str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
-           "HYDRA_FULL_ERROR": "0"}
-    return subprocess.run([sys.executable, str(ROOT / "train.py"), "experiment=tiny",
-                           *args], cwd=ROOT, env=env, capture_output=True, text=True,
-                          timeout=240)
+    """``train.py experiment=tiny ARGS``, run in this process (``tests/_fixtures.py``)."""
+    return run_train_in_process("experiment=tiny", *args)
 
 
 def one_error_line(done: subprocess.CompletedProcess, *says: str) -> str:
@@ -49,9 +44,8 @@ def test_a_run_directory_name_too_long_is_one_sentence_and_leaves_no_parent(tmp_
     assert tree(tmp_path) == []
 
 
-def test_resuming_a_run_whose_lock_is_a_folder_is_one_sentence(tmp_path):
-    run = tmp_path / "run"
-    assert run_train("iterations=1", f"hydra.run.dir={run}").returncode == 0
+def test_resuming_a_run_whose_lock_is_a_folder_is_one_sentence(tmp_path, tiny_run):
+    run = tiny_run  # a copy of the session's finished tiny run, under tmp_path
     (run / ".lock").mkdir()
     before = tree(tmp_path)
     one_error_line(run_train(f"resume={run}"), str(run / ".lock"),

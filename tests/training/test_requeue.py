@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from _fixtures import run_train_in_process
 
 from neural_homeostat.training import RunDirError, TrainingInterrupted, train
 from neural_homeostat.runs import checkpoint as ckpt
@@ -123,9 +124,8 @@ def test_a_requeued_sbatch_job_continues_its_named_run_directory(tmp_path):
         pytest.skip("the first attempt finished before SIGTERM came")
     assert first.returncode == 143, err[-2000:]
     done_before = ckpt.load(run / "checkpoints" / ckpt.LAST)["iteration"]
-    second = subprocess.run(args, cwd=ROOT, capture_output=True, text=True,
-                            env=_env(SLURM_JOB_ID="77", SLURM_RESTART_COUNT="1"),
-                            timeout=240)
+    second = run_train_in_process(*args[2:],
+                                  env={"SLURM_JOB_ID": "77", "SLURM_RESTART_COUNT": "1"})
     assert second.returncode == 0, second.stderr[-2000:]
     said = second.stdout + second.stderr
     assert f"resuming {run} at iteration {done_before} of 4" in said
@@ -134,17 +134,11 @@ def test_a_requeued_sbatch_job_continues_its_named_run_directory(tmp_path):
 
 
 def test_a_requeued_job_with_another_command_line_is_refused_before_hydra_writes(
-        tmp_path):
-    run = tmp_path / "run"
-    first = subprocess.run([sys.executable, str(ROOT / "train.py"), "experiment=tiny",
-                            f"hydra.run.dir={run}"], cwd=ROOT, env=_env(),
-                           capture_output=True, text=True, timeout=240)
-    assert first.returncode == 0, first.stderr[-2000:]
+        tiny_run):
+    run = tiny_run  # (a copy of) `python train.py experiment=tiny hydra.run.dir=...`
     hydra_files = {p.name: p.read_bytes() for p in (run / ".hydra").iterdir()}
-    other = subprocess.run([sys.executable, str(ROOT / "train.py"), "experiment=tiny",
-                            "seed=1", f"hydra.run.dir={run}"], cwd=ROOT,
-                           env=_env(SLURM_JOB_ID="77", SLURM_RESTART_COUNT="1"),
-                           capture_output=True, text=True, timeout=240)
+    other = run_train_in_process("experiment=tiny", "seed=1", f"hydra.run.dir={run}",
+                                 env={"SLURM_JOB_ID": "77", "SLURM_RESTART_COUNT": "1"})
     assert other.returncode == 2
     assert other.stderr.strip().splitlines()[-1].startswith(
         f"error: hydra.run.dir={run} already holds")

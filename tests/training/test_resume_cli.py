@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+from _fixtures import run_train_in_process
 
 from neural_homeostat.runs import checkpoint as ckpt
 from neural_homeostat.diagnostics import crashtest
@@ -53,19 +54,17 @@ def snapshot(root: Path) -> dict[str, tuple]:
     return out
 
 
-@pytest.fixture(scope="module")
-def finished_run(tmp_path_factory) -> Path:
-    run = tmp_path_factory.mktemp("finished") / "run"
-    done = run_train("experiment=tiny", f"hydra.run.dir={run}")
-    assert done.returncode == 0, done.stderr[-2000:]
-    return run
+@pytest.fixture
+def finished_run(tiny_run) -> Path:
+    """A copy of the session's finished tiny run (``tests/conftest.py``)."""
+    return tiny_run
 
 
 # --------------------------------------------------- never into another run's files
 def test_a_new_run_into_a_finished_runs_directory_fails_and_changes_nothing(
         finished_run):
     before = snapshot(finished_run)
-    done = run_train("experiment=tiny", f"hydra.run.dir={finished_run}")
+    done = run_train_in_process("experiment=tiny", f"hydra.run.dir={finished_run}")
     assert done.returncode == 2
     assert error_lines(done) == [
         f"error: hydra.run.dir={finished_run} already holds .hydra, checkpoints, "
@@ -76,7 +75,7 @@ def test_a_new_run_into_a_finished_runs_directory_fails_and_changes_nothing(
 
 def test_a_new_run_into_a_directory_with_other_files_fails_and_keeps_them(tmp_path):
     (tmp_path / "notes.txt").write_text("mine")
-    done = run_train("experiment=tiny", f"hydra.run.dir={tmp_path}")
+    done = run_train_in_process("experiment=tiny", f"hydra.run.dir={tmp_path}")
     assert done.returncode == 2
     assert error_lines(done) == [
         f"error: hydra.run.dir={tmp_path} already holds notes.txt; a new run needs a "
@@ -89,8 +88,8 @@ def test_a_sweep_into_a_used_sweep_directory_fails_and_changes_nothing(tmp_path)
     (sweep / "0_reward=shaped").mkdir(parents=True)
     (sweep / "multirun.yaml").write_text("an earlier sweep\n")
     before = snapshot(sweep)
-    done = run_train("-m", "experiment=tiny", "reward=shaped,homeo",
-                     f"hydra.sweep.dir={sweep}")
+    done = run_train_in_process("-m", "experiment=tiny", "reward=shaped,homeo",
+                                f"hydra.sweep.dir={sweep}")
     assert done.returncode == 2
     lines = error_lines(done)
     assert len(lines) == 1 and lines[0].startswith(f"error: hydra.sweep.dir={sweep} "
@@ -101,7 +100,7 @@ def test_a_sweep_into_a_used_sweep_directory_fails_and_changes_nothing(tmp_path)
 def test_a_resume_whose_hydra_run_dir_is_the_run_itself_fails_and_changes_nothing(
         finished_run):
     before = snapshot(finished_run)
-    done = run_train(f"resume={finished_run}", f"hydra.run.dir={finished_run}")
+    done = run_train_in_process(f"resume={finished_run}", f"hydra.run.dir={finished_run}")
     assert done.returncode == 2
     lines = error_lines(done)
     assert len(lines) == 1 and "a resumed run keeps Hydra's files in <run>/resumed/" in lines[0]
@@ -123,8 +122,8 @@ def test_a_second_writer_fails_at_once_naming_the_first_and_leaves_its_files(tmp
             time.sleep(0.2)
         hydra_files = snapshot(run / ".hydra")
         holder = f"PID {first.pid} on {socket.gethostname()}"
-        resumed = run_train(f"resume={run}")
-        new = run_train("experiment=tiny", f"hydra.run.dir={run}")
+        resumed = run_train_in_process(f"resume={run}")  # (the holder is another process)
+        new = run_train_in_process("experiment=tiny", f"hydra.run.dir={run}")
         assert first.poll() is None  # it ran on throughout
     finally:
         first.send_signal(signal.SIGINT)
@@ -186,7 +185,7 @@ def test_the_command_a_ctrl_c_prints_resumes_the_run_when_pasted_into_bash(
 def test_a_resume_that_asks_for_another_task_is_one_error_line_and_changes_nothing(
         finished_run):
     before = snapshot(finished_run)
-    done = run_train(f"resume={finished_run}", "env=thermal")
+    done = run_train_in_process(f"resume={finished_run}", "env=thermal")
     assert done.returncode == 2
     assert error_lines(done) == [
         "error: the run to resume is a trp run; env=thermal asks for another task (a "
@@ -200,7 +199,7 @@ def test_a_resume_that_asks_for_another_task_is_one_error_line_and_changes_nothi
 ], ids=["nothing given", "one key differs"])
 def test_a_resume_names_only_the_keys_given_that_it_ignores(finished_run, given,
                                                            ignored):
-    done = run_train(f"resume={finished_run}", *given)
+    done = run_train_in_process(f"resume={finished_run}", *given)
     assert done.returncode == 0, done.stderr[-2000:]
     warned = [line.split(" - ", 1)[1] for line in (done.stdout + done.stderr).splitlines()
               if "ignoring" in line]

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from _fixtures import run_train_in_process
 
 from neural_homeostat.training import loop, train
 from neural_homeostat.runs import checkpoint as ckpt
@@ -145,16 +146,11 @@ def _killed_after_config_yaml(run: Path) -> None:
     assert (run / "config.yaml").is_file() and not (run / "checkpoints").exists()
 
 
-def _run_train(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(ROOT / "train.py"), *args], cwd=ROOT,
-                          env=_env(), capture_output=True, text=True, timeout=240)
-
-
 def test_resume_starts_a_run_killed_before_its_first_checkpoint_from_iteration_0(
         tmp_path):
     run = tmp_path / "run"
     _killed_after_config_yaml(run)
-    done = _run_train(f"resume={run}")
+    done = run_train_in_process(f"resume={run}")
     assert done.returncode == 0, done.stderr[-2000:]
     assert "stopped before its first checkpoint: starting it again from iteration 0" \
         in done.stdout + done.stderr
@@ -166,7 +162,7 @@ def test_resume_starts_a_run_killed_before_its_first_checkpoint_from_iteration_0
 def test_a_new_run_into_a_run_killed_before_its_first_checkpoint_names_resume(tmp_path):
     run = tmp_path / "run"
     _killed_after_config_yaml(run)
-    done = _run_train("experiment=tiny", f"hydra.run.dir={run}")
+    done = run_train_in_process("experiment=tiny", f"hydra.run.dir={run}")
     assert done.returncode == 2
     assert done.stderr.strip().splitlines()[-1].endswith(
         f"(a run stopped before its first checkpoint); start it again with "
@@ -174,13 +170,12 @@ def test_a_new_run_into_a_run_killed_before_its_first_checkpoint_names_resume(tm
 
 
 def test_resume_refuses_a_run_whose_checkpoints_are_gone_but_whose_rows_are_not(
-        tmp_path):
-    run = tmp_path / "run"
-    assert _run_train("experiment=tiny", f"hydra.run.dir={run}").returncode == 0
+        tiny_run):
+    run = tiny_run  # a copy of the session's `train.py experiment=tiny` run
     shutil.rmtree(run / "checkpoints")
     (run / "summary.json").unlink()
     metrics = (run / "metrics.csv").read_text()
-    done = _run_train(f"resume={run}")
+    done = run_train_in_process(f"resume={run}")
     assert done.returncode == 2
     assert done.stderr.strip().splitlines()[-1].startswith("error: no checkpoint at")
     assert (run / "metrics.csv").read_text() == metrics
@@ -196,7 +191,7 @@ def test_a_start_killed_in_its_start_up_leaves_a_directory_a_new_run_takes(tmp_p
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
                           capture_output=True, text=True).stdout.strip()
     (run / ".lock").write_text(f"{dead} {socket.gethostname()}\n")
-    done = _run_train("experiment=tiny", f"hydra.run.dir={run}")
+    done = run_train_in_process("experiment=tiny", f"hydra.run.dir={run}")
     assert done.returncode == 0, done.stderr[-2000:]
     assert list(pd.read_csv(run / "metrics.csv")["iteration"]) == [1, 2]
     assert not (run / ".lock").exists()
