@@ -263,7 +263,7 @@ def test_a_bad_command_line_given_to_python_train_py_exits_2_with_one_stderr_lin
 
 
 def test_a_tiny_run_trains_the_three_resource_task(tmp_path):
-    done = run_train("env=trp3", "experiment=tiny", f"hydra.run.dir={tmp_path}")
+    done = run_train_in_process("env=trp3", "experiment=tiny", f"hydra.run.dir={tmp_path}")
     assert done.returncode == 0, done.stderr[-2000:]
     metrics = pd.read_csv(tmp_path / "metrics.csv")
     assert len(metrics) == 2

@@ -214,7 +214,7 @@ def test_a_completed_run_killed_before_its_summary_writes_it_on_resume(finished_
     shutil.copytree(finished_run, run)
     (run / "summary.json").unlink()
     metrics = (run / "metrics.csv").read_text()
-    done = run_train(f"resume={run}")
+    done = run_train_in_process(f"resume={run}")
     assert done.returncode == 0, done.stderr[-2000:]
     assert (json.loads((run / "summary.json").read_text())
             == json.loads((finished_run / "summary.json").read_text()))
