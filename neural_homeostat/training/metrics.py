@@ -1,8 +1,8 @@
 """What is logged: the metric names, and episode statistics from a collected batch.
 
 Names are grouped by prefix: ``train/`` (the collected experience and timings),
-``loss/`` (the update, averaged over the iteration's minibatches) and ``eval/`` (the
-test runs, SPEC 6). The set of columns is fixed before the run starts, so every row
+``loss/`` (the update, averaged over the iteration's minibatches), ``update/`` (the
+whole update's health, measured once after it) and ``eval/`` (the test runs, SPEC 6). The set of columns is fixed before the run starts, so every row
 of ``metrics.csv`` has the same columns; a value that does not exist in an iteration
 (no episode ended, no evaluation) is NaN.
 

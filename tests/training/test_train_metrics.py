@@ -65,7 +65,7 @@ def test_a_batch_without_an_ended_episode_reports_nan_lengths():
 def test_columns_are_fixed_and_grouped_by_prefix():
     cols = columns(("blue", "red"))
     assert cols[:2] == ("iteration", "frames") and len(set(cols)) == len(cols)
-    assert all(c.split("/")[0] in ("train", "loss", "eval") for c in cols[2:])
+    assert all(c.split("/")[0] in ("train", "loss", "update", "eval") for c in cols[2:])
     kinds = set(eval_keys(("blue", "red")))
     assert {"eval/eaten_blue_mean", "eval/eaten_red_mean"} <= kinds
 
