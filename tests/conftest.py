@@ -56,6 +56,26 @@ def interrupt_at(monkeypatch):
     return arm
 
 
+@pytest.fixture
+def straight_and_resumed(compose_config, tmp_path, monkeypatch, interrupt_at):
+    """``straight_and_resumed(*overrides, at=2)``: trains the run of ``overrides``
+    straight through into ``tmp_path/straight``, and again into ``tmp_path/resumed``
+    stopped by Ctrl-C at the start of iteration ``at`` and resumed from its checkpoint
+    (``resume=``); returns both run directories."""
+    from neural_homeostat.training import TrainingInterrupted, train
+
+    def run(*overrides: str, at: int = 2) -> tuple[Path, Path]:
+        straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+        train(compose_config(*overrides), straight)
+        interrupt_at(at)
+        with pytest.raises(TrainingInterrupted):
+            train(compose_config(*overrides), resumed)
+        monkeypatch.undo()
+        train(compose_config(f"resume={resumed}"), None)
+        return straight, resumed
+    return run
+
+
 @pytest.fixture(scope="session")
 def shared_tiny_run(tmp_path_factory) -> Path:
     """``python train.py experiment=tiny``'s finished run, trained once per session

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 import torch
 
-from neural_homeostat.training import ConfigError, TrainingInterrupted, train
+from neural_homeostat.training import ConfigError, train
 from neural_homeostat.training import integrators, loop
 from neural_homeostat.training.config import validate
 from neural_homeostat.training.evaluate import make_eval_env
@@ -83,19 +83,15 @@ def test_the_loop_gives_each_slot_its_integrator_of_the_iteration(compose_config
 
 
 def test_a_resumed_run_repeats_an_unbroken_one_across_the_switch(
-        compose_config, tmp_path, monkeypatch, interrupt_at):
-    overrides = (*EULER, "iterations=3", "collector.rk4_from=0.5",
-                 "collector.rk4_share=0.5", "env.nutrient_decay=0.03")
-    train(compose_config(*overrides), tmp_path / "straight")
-    interrupt_at(2)  # the switch iteration: ceil(0.5 x 3) = 2
-    with pytest.raises(TrainingInterrupted):
-        train(compose_config(*overrides), tmp_path / "resumed")
-    monkeypatch.undo()
-    train(compose_config(f"resume={tmp_path / 'resumed'}"), None)
-    a, b = parameters(tmp_path / "straight"), parameters(tmp_path / "resumed")
+        compose_config, tmp_path, straight_and_resumed):
+    # Stopped at the switch iteration: ceil(0.5 x 3) = 2.
+    straight_dir, resumed_dir = straight_and_resumed(
+        *EULER, "iterations=3", "collector.rk4_from=0.5", "collector.rk4_share=0.5",
+        "env.nutrient_decay=0.03", at=2)
+    a, b = parameters(straight_dir), parameters(resumed_dir)
     assert all(torch.equal(a[k], b[k]) for k in a)
-    straight = learned(tmp_path / "straight")
-    pd.testing.assert_frame_equal(straight, learned(tmp_path / "resumed"))
+    straight = learned(straight_dir)
+    pd.testing.assert_frame_equal(straight, learned(resumed_dir))
     # And the options change the run: all-euler training differs from iteration 1 on.
     train(compose_config(*EULER, "iterations=3", "env.nutrient_decay=0.03"),
           tmp_path / "euler")

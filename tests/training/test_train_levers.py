@@ -5,13 +5,12 @@ with its policy and resumes exactly."""
 from __future__ import annotations
 
 import pandas as pd
-import pytest
 import torch
 from tensordict import TensorDict
 from tensordict.nn import InteractionType, set_interaction_type
 
 from neural_homeostat.agents.normalization import RunningObservationNorm
-from neural_homeostat.training import TrainingInterrupted, train
+from neural_homeostat.training import train
 from neural_homeostat.runs import checkpoint as ckpt
 from neural_homeostat.runs.policy_file import read_policy_file, write_policy_file
 from neural_homeostat.training.policy import read_policy
@@ -32,21 +31,14 @@ def test_off_the_checkpoint_holds_no_statistics_and_the_networks_are_the_papers(
     assert not [k for k in state["actor"] if k.endswith((".shift", ".scale"))]
 
 
-def test_on_the_resumed_run_repeats_an_uninterrupted_one_exactly(
-        compose_config, tmp_path, monkeypatch, interrupt_at):
-    overrides = ("iterations=3", "env.nutrient_decay=0.03", *LEVERS)
-    train(compose_config(*overrides), tmp_path / "straight")
-    interrupt_at(2)
-    with pytest.raises(TrainingInterrupted):
-        train(compose_config(*overrides), tmp_path / "resumed")
-    monkeypatch.undo()
-    train(compose_config(f"resume={tmp_path / 'resumed'}"), None)
-    a = ckpt.load(tmp_path / "straight" / "checkpoints" / "last.pt")
-    b = ckpt.load(tmp_path / "resumed" / "checkpoints" / "last.pt")
+def test_on_the_resumed_run_repeats_an_uninterrupted_one_exactly(straight_and_resumed):
+    straight, resumed = straight_and_resumed("iterations=3", "env.nutrient_decay=0.03",
+                                             *LEVERS)
+    a = ckpt.load(straight / "checkpoints" / "last.pt")
+    b = ckpt.load(resumed / "checkpoints" / "last.pt")
     for net in ("actor", "critic", "reward_scaler"):
         assert all(torch.equal(a[net][k], b[net][k]) for k in a[net]), net
-    pd.testing.assert_frame_equal(learned(tmp_path / "straight"),
-                                  learned(tmp_path / "resumed"))
+    pd.testing.assert_frame_equal(learned(straight), learned(resumed))
 
 
 def test_the_observation_statistics_count_every_collected_step(compose_config, tmp_path):

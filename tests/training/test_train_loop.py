@@ -185,22 +185,15 @@ def test_another_error_is_not_taken_for_a_ctrl_c(compose_config, tmp_path, monke
 
 
 @pytest.mark.parametrize("reset_each_iteration", ["true", "false"])
-def test_a_resumed_run_repeats_an_uninterrupted_one_exactly(compose_config, tmp_path,
-                                                            monkeypatch, interrupt_at,
+def test_a_resumed_run_repeats_an_uninterrupted_one_exactly(straight_and_resumed,
                                                             reset_each_iteration):
     # Fast hunger: episodes end (and restart) inside iterations and across the resume.
-    overrides = ("iterations=3", f"collector.reset_each_iteration={reset_each_iteration}",
-                 "env.nutrient_decay=0.03")
-    train(compose_config(*overrides), tmp_path / "straight")
-    interrupt_at(2)
-    with pytest.raises(TrainingInterrupted):
-        train(compose_config(*overrides), tmp_path / "resumed")
-    monkeypatch.undo()
-    train(compose_config(f"resume={tmp_path / 'resumed'}"), None)
-    a, b = parameters(tmp_path / "straight"), parameters(tmp_path / "resumed")
+    straight, resumed = straight_and_resumed(
+        "iterations=3", f"collector.reset_each_iteration={reset_each_iteration}",
+        "env.nutrient_decay=0.03")
+    a, b = parameters(straight), parameters(resumed)
     assert all(torch.equal(a[k], b[k]) for k in a)
-    pd.testing.assert_frame_equal(learned(tmp_path / "straight"),
-                                  learned(tmp_path / "resumed"))
+    pd.testing.assert_frame_equal(learned(straight), learned(resumed))
 
 
 def test_resuming_continues_the_iteration_count(compose_config, tmp_path, monkeypatch,

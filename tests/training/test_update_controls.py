@@ -4,7 +4,6 @@ the update as SB3 and RSL-RL do, and resuming exactly."""
 
 from __future__ import annotations
 
-import math
 
 import pandas as pd
 import pytest
@@ -13,7 +12,7 @@ from omegaconf import OmegaConf
 from tensordict import TensorDict
 
 from neural_homeostat.runs import checkpoint as ckpt
-from neural_homeostat.training import TrainingInterrupted, factories, train
+from neural_homeostat.training import factories
 from neural_homeostat.training.config import ConfigError, validate
 from neural_homeostat.training.metrics import UPDATE_KEYS, columns
 from neural_homeostat.training.update import adapted_lr, ppo_update, update_health
@@ -161,21 +160,16 @@ def test_an_adaptive_rate_outside_its_bounds_is_refused(compose_config):
     ("agent.target_kl=0.00001",),
 ])
 def test_a_resumed_run_with_a_control_repeats_an_uninterrupted_one_exactly(
-        compose_config, tmp_path, monkeypatch, interrupt_at, controls):
-    overrides = ("iterations=3", "agent.epochs=4", *controls)
-    train(compose_config(*overrides), tmp_path / "straight")
-    interrupt_at(2)
-    with pytest.raises(TrainingInterrupted):
-        train(compose_config(*overrides), tmp_path / "resumed")
-    monkeypatch.undo()
-    train(compose_config(f"resume={tmp_path / 'resumed'}"), None)
-    a = ckpt.load(tmp_path / "straight" / "checkpoints" / "last.pt")
-    b = ckpt.load(tmp_path / "resumed" / "checkpoints" / "last.pt")
+        straight_and_resumed, controls):
+    straight_dir, resumed_dir = straight_and_resumed("iterations=3", "agent.epochs=4",
+                                                     *controls)
+    a = ckpt.load(straight_dir / "checkpoints" / "last.pt")
+    b = ckpt.load(resumed_dir / "checkpoints" / "last.pt")
     assert a["optimizer"]["param_groups"][0]["lr"] == b["optimizer"]["param_groups"][0]["lr"]
     for net in ("actor", "critic"):
         assert all(torch.equal(a[net][k], b[net][k]) for k in a[net]), net
-    straight = pd.read_csv(tmp_path / "straight" / "metrics.csv").drop(columns=list(TIMING))
-    resumed = pd.read_csv(tmp_path / "resumed" / "metrics.csv").drop(columns=list(TIMING))
+    straight = pd.read_csv(straight_dir / "metrics.csv").drop(columns=list(TIMING))
+    resumed = pd.read_csv(resumed_dir / "metrics.csv").drop(columns=list(TIMING))
     pd.testing.assert_frame_equal(straight, resumed)
     lrs = straight["train/lr"].tolist()
     if "agent.lr_schedule=adaptive" in controls:
