@@ -92,7 +92,7 @@ def make_gae(agent: DictConfig, critic) -> GAE:
 def make_optimizer(agent: DictConfig, params) -> torch.optim.Optimizer:
     """One Adam (or AdamW, ``agent.optimizer``) over actor and critic; the learning
     rate starts at ``agent.lr`` and is set by the schedule (``agent.lr_schedule``)."""
-    if str(agent.get("optimizer", "adam")) == "adamw":
+    if str(agent.optimizer) == "adamw":
         return torch.optim.AdamW(params, lr=agent.lr, eps=agent.adam_eps,
                                  weight_decay=float(agent.weight_decay))
     return torch.optim.Adam(params, lr=agent.lr, eps=agent.adam_eps)

@@ -77,15 +77,15 @@ class StepOptions:
     def of(cls, agent: DictConfig | StepOptions) -> StepOptions:
         if isinstance(agent, StepOptions):
             return agent
-        target = agent.get("target_kl")
+        target = agent.target_kl
         return cls(grad_chunk=int(agent.grad_chunk),
                    max_grad_norm=float(agent.max_grad_norm),
                    target_kl=None if target is None else float(target),
-                   adaptive=str(agent.get("lr_schedule", "linear")) == "adaptive",
-                   desired_kl=float(agent.get("desired_kl", 0.01)),
-                   adaptive_lr_factor=float(agent.get("adaptive_lr_factor", 1.5)),
-                   adaptive_lr_min=float(agent.get("adaptive_lr_min", 1e-5)),
-                   adaptive_lr_max=float(agent.get("adaptive_lr_max", 1e-2)))
+                   adaptive=str(agent.lr_schedule) == "adaptive",
+                   desired_kl=float(agent.desired_kl),
+                   adaptive_lr_factor=float(agent.adaptive_lr_factor),
+                   adaptive_lr_min=float(agent.adaptive_lr_min),
+                   adaptive_lr_max=float(agent.adaptive_lr_max))
 
 
 def minibatch_step(data: TensorDictBase, index: torch.Tensor, learner: Learner,
