@@ -75,19 +75,20 @@ def read_ladder(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
             continue
         hours = (metrics["train/time_collect_s"] + metrics["train/time_update_s"]).cumsum() / 3600
         tested = metrics["eval/length_mean"].notna()
+        meals = _meals(metrics)
         name = dict(match.groupdict(), run=path.name)
         for i in metrics.index[tested]:
             points.append({**name, "frames": int(metrics.at[i, "frames"]),
                            "hours": float(hours[i]),
                            "test_length": float(metrics.at[i, "eval/length_mean"]),
-                           "meals": float(_meals(metrics).at[i])})
+                           "meals": float(meals.at[i])})
         last = metrics.index[tested][-1] if tested.any() else None
         runs.append({**name, "iterations": int(metrics["iteration"].iloc[-1]),
                      "frames": int(metrics["frames"].iloc[-1]),
                      "hours": float(hours.iloc[-1]),
                      "latest_test_length": (math.nan if last is None else
                                             float(metrics.at[last, "eval/length_mean"])),
-                     "latest_meals": math.nan if last is None else float(_meals(metrics).at[last]),
+                     "latest_meals": math.nan if last is None else float(meals.at[last]),
                      "kl_in_band_last_two_thirds": kl_share(metrics)})
     return pd.DataFrame(points), pd.DataFrame(runs)
 
