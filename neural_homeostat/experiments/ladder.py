@@ -11,8 +11,14 @@ as ``neural_homeostat.runs.snapshot`` copied them. Writes into ``out``:
   hours so far (collection and update, test runs left out: they measure, they do not
   train), the mean test length and the meals per test episode;
 - ``ladder_runs.csv``: per run, its latest test length and meals, the frames and hours,
-  and the share of iterations of its last two thirds whose whole-update KL
-  (``update/kl``) lies in ``[0.005, 0.03]`` (empty for runs logged before that column);
+  the standard error of its final test (``summary.json``'s episodes), the share of
+  iterations of its last two thirds whose whole-update KL (``update/kl``) lies in
+  ``[0.005, 0.03]`` (empty for runs logged before that column), and its final test
+  length against the ``reference`` rung's run of the same task, reward and seed:
+  ``ratio_same_frames`` (to the reference's test at the same frames) and
+  ``ratio_same_hours`` (to the reference's curve, interpolated linearly at this run's
+  training hours; empty beyond the reference's range) and ``z_same_frames`` (the
+  difference of the two final tests in standard errors);
 - ``ladder.png``: test length and meals against frames and against hours, a line per run.
 """
 
@@ -25,9 +31,11 @@ import sys
 from pathlib import Path
 from typing import Optional, Sequence
 
+import numpy as np
 import pandas as pd
 
 from neural_homeostat.cli import UsageError, parse_args, run_main
+from neural_homeostat.runs.layout import SUMMARY_FILE
 from neural_homeostat.runs.read import find_run_dirs, read_metrics
 
 NAME = re.compile(r"^(?P<rung>[a-z0-9]+)_(?P<task>[a-z0-9]+)_(?P<reward>[a-z]+)_s(?P<seed>\d+)$")
@@ -45,6 +53,8 @@ class LadderConfig:
     """The folder of rung runs (``<rung>_<task>_<reward>_s<seed>``)."""
     out: Optional[str] = None
     """Where ladder.csv, ladder_runs.csv and ladder.png go (default: ``runs``)."""
+    reference: str = "a"
+    """The rung every run is compared with (issue 29: rung a, ``experiment=fast``)."""
 
 
 def _meals(metrics: pd.DataFrame) -> pd.Series:
@@ -61,6 +71,52 @@ def kl_share(metrics: pd.DataFrame) -> float:
     if tail.empty:
         return math.nan
     return float(tail.between(*KL_BAND).mean())
+
+
+def final_se(path: Path) -> float:
+    """The standard error of the mean test length of the run's final test
+    (``summary.json``'s episodes); NaN without them."""
+    import json
+    try:
+        episodes = json.loads((path / SUMMARY_FILE).read_text()).get("episodes") or []
+    except (OSError, ValueError):
+        return math.nan
+    lengths = [float(e["length"]) for e in episodes if "length" in e]
+    if len(lengths) < 2:
+        return math.nan
+    return float(pd.Series(lengths).std(ddof=1) / math.sqrt(len(lengths)))
+
+
+def compare(points: pd.DataFrame, runs: pd.DataFrame, reference: str) -> pd.DataFrame:
+    """``runs`` with ``ratio_same_frames``, ``ratio_same_hours`` and ``z_same_frames``:
+    each run's final test against the ``reference`` rung's run of its task, reward and
+    seed (NaN where there is none, or where the reference has no test at those frames
+    or does not reach those hours)."""
+    runs = runs.copy()
+    for col in ("ratio_same_frames", "ratio_same_hours", "z_same_frames"):
+        runs[col] = math.nan
+    if points.empty:
+        return runs
+    for i, run in runs.iterrows():
+        ref = runs[(runs.rung == reference) & (runs.task == run.task)
+                   & (runs.reward == run.reward) & (runs.seed == run.seed)]
+        if ref.empty or math.isnan(run.latest_test_length):
+            continue
+        ref = ref.iloc[0]
+        curve = points[points.run == ref.run].sort_values("hours")
+        own = points[points.run == run.run]
+        at = curve[curve.frames == own.frames.iloc[-1]]
+        if not at.empty:
+            runs.at[i, "ratio_same_frames"] = run.latest_test_length / at.test_length.iloc[-1]
+            if own.frames.iloc[-1] == ref.frames:
+                spread = math.hypot(run.final_se, ref.final_se)
+                runs.at[i, "z_same_frames"] = ((run.latest_test_length - ref.latest_test_length)
+                                               / spread if spread > 0 else math.nan)
+        hours = own.hours.iloc[-1]
+        if curve.hours.iloc[0] <= hours <= curve.hours.iloc[-1]:
+            length = float(np.interp(hours, curve.hours, curve.test_length))
+            runs.at[i, "ratio_same_hours"] = run.latest_test_length / length
+    return runs
 
 
 def read_ladder(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -89,6 +145,7 @@ def read_ladder(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
                      "latest_test_length": (math.nan if last is None else
                                             float(metrics.at[last, "eval/length_mean"])),
                      "latest_meals": math.nan if last is None else float(meals.at[last]),
+                     "final_se": final_se(path),
                      "kl_in_band_last_two_thirds": kl_share(metrics)})
     return pd.DataFrame(points), pd.DataFrame(runs)
 
@@ -122,6 +179,7 @@ def main(argv: Sequence[str]) -> None:
     points, runs = read_ladder(folder)
     if runs.empty:
         raise UsageError(f"no rung runs (<rung>_<task>_<reward>_s<seed>) under {cfg.runs}")
+    runs = compare(points, runs, cfg.reference)
     out = Path(cfg.out or cfg.runs)
     out.mkdir(parents=True, exist_ok=True)
     points.to_csv(out / "ladder.csv", index=False)

@@ -3,29 +3,34 @@ and the share of its late iterations whose whole-update KL lies in the healthy b
 
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
 
 import pandas as pd
 
-from neural_homeostat.experiments.ladder import kl_share, read_ladder
+from neural_homeostat.experiments.ladder import compare, kl_share, read_ladder
 
 
-def write_run(folder, name, kl=None):
+def write_run(folder, name, kl=None, lengths=(7000.0, 9000.0), hours=(1800.0, 1800.0, 3600.0),
+              episodes=None):
     run = folder / name
     run.mkdir(parents=True)
     rows = pd.DataFrame({
         "iteration": [1, 2, 3], "frames": [100, 200, 300],
-        "train/time_collect_s": [1800.0, 1800.0, 1800.0],
-        "train/time_update_s": [0.0, 0.0, 1800.0],
-        "eval/length_mean": [math.nan, 7000.0, 9000.0],
+        "train/time_collect_s": list(hours),
+        "train/time_update_s": [0.0, 0.0, 0.0],
+        "eval/length_mean": [math.nan, *lengths],
         "eval/eaten_blue_mean": [math.nan, 1.0, 2.0],
         "eval/eaten_red_mean": [math.nan, 0.5, 3.0],
     })
     if kl is not None:
         rows["update/kl"] = kl
     rows.to_csv(run / "metrics.csv", index=False)
+    if episodes is not None:
+        (run / "summary.json").write_text(json.dumps(
+            {"episodes": [{"length": length} for length in episodes]}))
     return run
 
 
@@ -62,3 +67,31 @@ def test_the_command_writes_its_table_and_figure_and_refuses_an_empty_folder(tmp
     done = subprocess.run([sys.executable, "-m", "neural_homeostat.experiments.ladder",
                            f"runs={tmp_path / 'empty'}"], capture_output=True, text=True)
     assert done.returncode == 2 and done.stderr.startswith("error: no rung runs")
+
+
+def test_the_final_test_has_its_standard_error_from_the_summary_episodes(tmp_path):
+    write_run(tmp_path, "a_trp_shaped_s1000", episodes=[8000.0, 10000.0])
+    write_run(tmp_path, "b_trp_shaped_s1000")  # no summary.json: not known
+    runs = read_ladder(tmp_path)[1].set_index("rung")
+    assert runs.at["a", "final_se"] == 1000.0  # std 1414.2 / sqrt(2)
+    assert math.isnan(runs.at["b", "final_se"])
+
+
+def test_each_run_is_compared_with_the_reference_at_the_same_frames_and_hours(tmp_path):
+    # The reference a: 7,000 at 200 frames (1 h), 9,000 at 300 frames (2 h).
+    write_run(tmp_path, "a_trp_shaped_s1000", episodes=[8000.0, 10000.0])
+    # h: 13,500 at 300 frames after 1.5 h of training, where a's curve is at 8,000.
+    write_run(tmp_path, "h_trp_shaped_s1000", lengths=(7000.0, 13500.0),
+              hours=(1800.0, 1800.0, 1800.0), episodes=[12500.0, 14500.0])
+    # Another seed has no reference; a run faster than a's first test has no hours ratio.
+    write_run(tmp_path, "h_trp_shaped_s0", hours=(1.0, 1.0, 1.0))
+    write_run(tmp_path, "g_trp_shaped_s1000", hours=(1.0, 1.0, 1.0))
+    runs = compare(*read_ladder(tmp_path), reference="a").set_index("run")
+    assert runs.at["h_trp_shaped_s1000", "ratio_same_frames"] == 1.5
+    assert runs.at["h_trp_shaped_s1000", "ratio_same_hours"] == 13500.0 / 8000.0
+    assert runs.at["h_trp_shaped_s1000", "z_same_frames"] == (13500.0 - 9000.0) / math.hypot(
+        1000.0, 1000.0)
+    assert runs.at["a_trp_shaped_s1000", "ratio_same_frames"] == 1.0
+    assert runs.loc["h_trp_shaped_s0"][["ratio_same_frames", "ratio_same_hours"]].isna().all()
+    assert runs.at["g_trp_shaped_s1000", "ratio_same_frames"] == 1.0
+    assert math.isnan(runs.at["g_trp_shaped_s1000", "ratio_same_hours"])
