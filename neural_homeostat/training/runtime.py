@@ -1,4 +1,10 @@
-"""The run's surroundings: torch's thread count, and Ctrl-C and SIGTERM.
+"""The run's surroundings: the kind of machine, torch's thread count, and Ctrl-C and
+SIGTERM.
+
+:func:`machine_kind` names the kind of machine whose floats a run repeats exactly (the
+CPU's vendor and the capability its torch reports); a run records the kinds it ran on
+in its checkpoint and says so when it resumes on another (docs/training.md, "What is
+exact on which machine").
 
 SIGTERM (what Slurm, systemd and ``kill`` send first) stops a run as Ctrl-C does: the
 row and checkpoint being written are finished, the lock released, and the run says
@@ -16,6 +22,31 @@ import torch
 
 from neural_homeostat.runs.directory import resume_command
 from neural_homeostat.runs.layout import last_checkpoint
+
+CPUINFO = Path("/proc/cpuinfo")
+
+
+def cpu_vendor() -> str:
+    """``intel``, ``amd`` or ``other``, from the first ``vendor_id`` of /proc/cpuinfo."""
+    try:
+        text = CPUINFO.read_text()
+    except OSError:
+        return "other"
+    for line in text.splitlines():
+        if line.startswith("vendor_id"):
+            vendor = line.split(":", 1)[1].strip()
+            return {"GenuineIntel": "intel", "AuthenticAMD": "amd"}.get(vendor, "other")
+    return "other"
+
+
+def machine_kind() -> str:
+    """The kind of machine whose floats a run repeats exactly: the CPU's vendor and the
+    vectorised kernels its torch picks (``torch.backends.cpu.get_cpu_capability()``),
+    e.g. ``amd-AVX512``, ``intel-AVX512``, ``amd-AVX2``. The capability alone does not
+    name the kind: an AMD Zen 4 and an Intel Xeon both pick AVX512 and round apart
+    (tests/training/test_golden_run.py)."""
+    return f"{cpu_vendor()}-{torch.backends.cpu.get_cpu_capability()}"
+
 
 _DEFAULT_THREADS = torch.get_num_threads()
 """Torch's own choice of intra-op threads, taken before anything changes it."""
@@ -162,6 +193,6 @@ def terminate_as_interrupt():
         signal.signal(signal.SIGTERM, previous)
 
 
-__all__ = ["CtrlC", "Terminated", "TrainingInterrupted", "TrainingTerminated",
+__all__ = ["CtrlC", "Terminated", "cpu_vendor", "machine_kind", "TrainingInterrupted", "TrainingTerminated",
            "interrupted", "raise_terminated", "stopped", "terminate_as_interrupt",
            "torch_threads", "watch_ctrl_c"]

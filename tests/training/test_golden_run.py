@@ -6,7 +6,8 @@ kind, within a measured tolerance on any other.
     python train.py experiment=tiny seed=0 progress=false hydra.run.dir=<dir>
 
 recorded on a machine of that kind: the CPU's vendor and the capability its torch
-reports (``torch.backends.cpu.get_cpu_capability()``), :func:`machine_kind`:
+reports (``torch.backends.cpu.get_cpu_capability()``),
+:func:`neural_homeostat.training.runtime.machine_kind`:
 
 - ``intel-AVX512``: an Intel Xeon (AVX-512), at commit 76b9fca;
 - ``amd-AVX2``: an AMD EPYC (Zen 2, AVX2), at commit 5f017e3, whose code gives the
@@ -58,6 +59,8 @@ from pathlib import Path
 import pytest
 import torch
 
+from neural_homeostat.training.runtime import machine_kind
+
 ROOT = Path(__file__).resolve().parents[2]
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 GOLDEN_STEM = "tiny_trp_shaped_seed0_metrics"
@@ -91,24 +94,6 @@ ADDED_SINCE = ("update/kl", "update/clip_fraction", "update/explained_variance",
                "update/epochs", "update/lr_end")
 """Columns logged since the stored files were recorded (the update's health, issue 29):
 measured after the update, so they change none of the stored columns."""
-
-
-def cpu_vendor() -> str:
-    """``intel``, ``amd`` or ``other``, from the first ``vendor_id`` of /proc/cpuinfo."""
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return "other"
-    for line in text.splitlines():
-        if line.startswith("vendor_id"):
-            vendor = line.split(":", 1)[1].strip()
-            return {"GenuineIntel": "intel", "AuthenticAMD": "amd"}.get(vendor, "other")
-    return "other"
-
-
-def machine_kind() -> str:
-    """The kind of machine whose floats a golden file holds: vendor and capability."""
-    return f"{cpu_vendor()}-{torch.backends.cpu.get_cpu_capability()}"
 
 
 def golden_file(kind: str) -> Path:
