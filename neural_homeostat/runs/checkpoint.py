@@ -15,7 +15,10 @@ and dicts only). The payload is a plain dictionary:
   and ``recent_lengths``, the episode lengths behind the progress bar;
 - ``rng``: the torch, numpy and python generator states at the save;
 - ``seeds``: the run's seed and the environment seed the collector started from;
-- ``config``: the resolved config of the run (a plain dict).
+- ``config``: the resolved config of the run (a plain dict);
+- ``machines``: the kinds of machine the run ran on, the one it started on first
+  (``neural_homeostat.training.runtime.machine_kind``; absent in older checkpoints,
+  and not required).
 """
 
 from __future__ import annotations

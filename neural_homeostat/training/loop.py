@@ -22,6 +22,7 @@ uninterrupted run exactly (see :mod:`~neural_homeostat.training.run_state`).
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -39,12 +40,13 @@ from neural_homeostat.training.loggers import open_loggers
 from neural_homeostat.training.metrics import (batch_episodes, batch_metrics, columns,
                                                eval_keys)
 from neural_homeostat.training.progress_report import (Job, ProgressReport, log_lines,
-                                                       plan_lines, summary_lines)
+                                                       log_to_file, plan_lines,
+                                                       summary_lines, tell)
 from neural_homeostat.training.run_state import (
-    Progress, begin, container, finish, flat, open_run, report_line, restore_collector,
-    run_directory, save, summary, unsaved_start, write_summary)
-from neural_homeostat.training.runtime import (TrainingInterrupted, stopped,
-                                               torch_threads, watch_ctrl_c)
+    Progress, begin, container, finish, flat, machine_note, open_run, report_line,
+    restore_collector, run_directory, save, summary, unsaved_start, write_summary)
+from neural_homeostat.training.runtime import (TrainingInterrupted, machine_kind,
+                                               stopped, torch_threads, watch_ctrl_c)
 from neural_homeostat.training.schedule import Stream, derive_seed, linear_lr
 from neural_homeostat.training.update import ppo_update
 
@@ -94,6 +96,10 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
     # A new run's start leaves its first checkpoint, or nothing (unsaved_start).
     with unsaved_start(run_dir, new=state is None and not cfg.resume) as on_failure:
         progress = begin(cfg, run_dir, state, learner)
+        note = machine_note(progress, machine_kind())
+        if note is not None and state is not None:  # once, in train.log and on stderr
+            log_to_file(note, logging.WARNING)
+            tell(note)
         if progress.iteration >= cfg.iterations:
             out = finish(cfg, run_dir, progress, learner, env_root, task, device)
             log_lines(summary_lines(out, run_dir, cfg, None, job))

@@ -65,6 +65,10 @@ class Progress:
     recent: collections.deque = dataclasses.field(
         default_factory=lambda: collections.deque(maxlen=100))
     """Lengths of the last 100 training episodes that ended (the progress bar's)."""
+    machines: list[str] | None = dataclasses.field(default_factory=list)
+    """The kinds of machine the run has run on (:func:`~.runtime.machine_kind`), the
+    one it started on first; None for a run resumed from a checkpoint of a version
+    that did not record them (the kind it started on is unknown)."""
 
     def add(self, frames: int, episodes) -> None:
         self.iteration += 1
@@ -87,6 +91,7 @@ def checkpoint_payload(progress: Progress, learner: Learner, cfg: DictConfig,
                **learner.state_dict(),
                "counters": dataclasses.asdict(progress.counters),
                "recent_lengths": list(progress.recent), "rng": ckpt.rng_state(),
+               "machines": list(progress.machines or ()),
                "seeds": seeds, "config": container(cfg)}
     if isinstance(collector, BatchCollector) and not cfg.collector.reset_each_iteration:
         payload["collector"] = collector.env_state()
@@ -117,7 +122,30 @@ def restore(state: dict[str, Any], learner: Learner) -> Progress:
     progress = Progress(int(state["iteration"]), int(state["frames"]),
                         Counters(**state["counters"]))
     progress.recent.extend(state.get("recent_lengths", []))
+    machines = state.get("machines")
+    progress.machines = [str(k) for k in machines] if machines else None
     return progress
+
+
+def machine_note(progress: Progress, kind: str) -> str | None:
+    """What a resumed run says of the machine it continues on (``kind``), once, and
+    records ``kind`` in ``progress.machines``: a warning when the run was started on a
+    machine of another kind (its floats no longer repeat that machine's), a note when
+    its checkpoint recorded none (an older version's), nothing on the same kind or
+    for a new run (whose first kind this records)."""
+    known = progress.machines
+    progress.machines = [*(known or ()), *([kind] if kind not in (known or ()) else [])]
+    if known is None:
+        return (f"note: this run's checkpoint records no machine kind (it was written "
+                f"before runs recorded one): whether its floats repeat those of the "
+                f"machine it started on is unknown; it continues on {kind} and records "
+                f"that")
+    if known and known[0] != kind:
+        return (f"warning: this run was started on a machine of kind {known[0]} and "
+                f"continues on one of kind {kind}: it goes on, but its floats will no "
+                f"longer repeat those of an unbroken run on the first machine "
+                f"(docs/training.md, \"What is exact on which machine\")")
+    return None
 
 
 def container(cfg: DictConfig) -> dict[str, Any]:
@@ -449,7 +477,7 @@ def write_summary(run_dir: Path, out: dict[str, Any]) -> dict[str, Any]:
 
 
 __all__ = ["CONFIG_FILE", "Counters", "Progress", "RUNTIME_KEYS", "begin",
-           "check_own_checkpoint", "finish",
+           "check_own_checkpoint", "finish", "machine_note",
            "checkpoint_payload", "container", "flat", "given_keys", "open_run",
            "report_line", "restore", "restore_collector", "resumed_config",
            "run_directory", "save", "summary", "unsaved_start", "write_summary"]
