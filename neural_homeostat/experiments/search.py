@@ -18,29 +18,48 @@ time, load) and ``<study>/search.png`` are written again; commit the study folde
 The run directories (``runs``, outside the repository) hold each trial's
 ``metrics.csv`` and checkpoints.
 
+What a long campaign does to it (docs/training.md, "When a run or a search is
+interrupted"):
+
+- a call killed mid-trial (SIGKILL): the trial stays unfinished in the journal and
+  the next call resumes its run; a ``train.py`` the killed call left running is
+  waited for (one ``error:`` line naming it), never taken for a failed trial; a
+  trial whose ``train.py`` is killed by a signal stops the call in one ``error:``
+  line, the trial unfinished, not failed;
+- two calls on one study: the second refuses in one ``error:`` line naming the
+  first (the study folder's ``.lock``, as a run directory's, :mod:`~neural_homeostat.runs.lock`);
+- a journal a kill cut short: its half-written last record is dropped with one
+  warning line; a line that is no record, or a journal that lost trials
+  ``trials.csv`` lists, is refused in one ``error:`` line, changing nothing.
+
 Needs ``optuna`` (``pip install -e ".[search]"``) and the repository's ``train.py``
 and ``conf/`` (run it from the repository root).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
 import os
 import platform
+import signal
 import subprocess
 import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Any, Iterator, Optional, Sequence
 
 import pandas as pd
 
 from neural_homeostat.cli import UsageError, parse_args, run_main
-from neural_homeostat.runs.layout import METRICS_FILE, SUMMARY_FILE, last_checkpoint
+from neural_homeostat.runs.directory import has_checkpoint, unstarted_run
+from neural_homeostat.runs.files import RunDirError
+from neural_homeostat.runs.layout import LOCK_FILE, METRICS_FILE, SUMMARY_FILE
+from neural_homeostat.runs.lock import RunLock, live_holder
 
 JOURNAL, TRIALS, FIGURE = "journal.log", "trials.csv", "search.png"
 
@@ -154,6 +173,108 @@ class TrialFailed(RuntimeError):
     """A trial's training run failed (its exit status and log in the message)."""
 
 
+class TrialStopped(Exception):
+    """A trial that cannot go on now, through no fault of its levers: its ``train.py``
+    was killed by a signal, or its run is still written by one an earlier, killed call
+    left running. It stays unfinished (RUNNING) in the study; the next call resumes
+    its run."""
+
+
+@contextlib.contextmanager
+def study_lock(folder: Path) -> Iterator[None]:
+    """Holds ``<folder>/.lock`` (a run directory's lock, :class:`RunLock`) for a search
+    call: a second call on the same study refuses at once, naming the first's PID and
+    host, and one left by a killed call is taken over with a warning."""
+    lock = RunLock(folder)
+    try:
+        lock.acquire()
+    except RunDirError as err:
+        raise UsageError(f"study={folder}: {err}; one search call at a time per study: "
+                         f"let that one end (or stop it), then run this command again"
+                         ) from None
+    try:
+        yield
+    finally:
+        lock.release()
+
+
+def prepare_journal(journal: Path) -> list[str]:
+    """Checks the study's journal before Optuna opens it (the study's lock held, so no
+    other call writes it); the warnings to print.
+
+    A last record a kill cut short (the file does not end in a newline) is dropped:
+    Optuna would skip it but append its next record to it, losing that one and making
+    the journal unreadable with the one after. An Optuna lock file a killed call left
+    (``journal.log.lock``, which Optuna waits 30 s for) is removed.
+
+    Raises:
+      UsageError: a complete line is no record (the file was damaged otherwise);
+        nothing is changed.
+    """
+    notes = []
+    try:
+        data = journal.read_bytes()
+    except FileNotFoundError:
+        return notes
+    except OSError as err:
+        raise UsageError(f"{journal} cannot be read ({err.strerror or err})") from None
+    lines = data.split(b"\n")
+    tail = lines.pop()  # what follows the last newline: b"" when the file is whole
+    for number, line in enumerate(lines, 1):
+        try:
+            record = json.loads(line)
+        except ValueError:
+            record = None
+        if not isinstance(record, dict):
+            raise UsageError(
+                f"{journal} is damaged: line {number} of {len(lines) + bool(tail)} is no "
+                f"Optuna record ({line[:40].decode('utf-8', 'replace')!r}); the study is "
+                f"left as it is, {TRIALS} too: restore {JOURNAL} from a copy (where the "
+                f"study is committed: git checkout -- {journal}) or cut it before line "
+                f"{number} (what it recorded from there on is forgotten), then run the "
+                f"same command again")
+    if tail:
+        os.truncate(journal, len(data) - len(tail))
+        notes.append(f"warning: {journal}: dropped its last record, which a kill cut "
+                     f"short ({len(tail)} bytes: {tail[:40].decode('utf-8', 'replace')!r}"
+                     f"...); the study goes on without it")
+    optuna_lock = journal.with_name(journal.name + ".lock")
+    if os.path.lexists(optuna_lock):
+        optuna_lock.unlink()
+        notes.append(f"warning: removed {optuna_lock}, left by a search call killed "
+                     f"while it wrote the journal")
+    return notes
+
+
+def check_trials_kept(storage, folder: Path) -> None:
+    """Before the study is opened for writing: every trial ``<folder>/trials.csv``
+    lists is in the journal. A journal that lost trials (emptied, replaced, cut short
+    by hand) would otherwise start the study afresh and write a ``trials.csv``
+    without them.
+
+    Raises:
+      UsageError: trials are missing; nothing is changed."""
+    table = folder / TRIALS
+    try:
+        listed = {int(n) for n in pd.read_csv(table)["number"]}
+    except (OSError, KeyError, ValueError):  # none yet, or not one of ours
+        return
+    try:
+        study_id = storage.get_study_id_from_name(folder.name)
+        have = {t.number for t in storage.get_all_trials(study_id, deepcopy=False)}
+    except KeyError:
+        have = set()
+    lost = sorted(listed - have)
+    if lost:
+        shown = ", ".join(map(str, lost[:6])) + (", ..." if len(lost) > 6 else "")
+        raise UsageError(
+            f"{table} lists trial{'s' * (len(lost) > 1)} {shown} that "
+            f"{folder / JOURNAL} does not hold: the journal lost records; the study is "
+            f"left as it is, {TRIALS} too: restore {JOURNAL} from a copy (where the "
+            f"study is committed: git checkout -- {folder / JOURNAL}), then run the same "
+            f"command again")
+
+
 class Search:
     """One call of the search: its config, storage and trial runner."""
 
@@ -187,10 +308,22 @@ class Search:
         self.runs.mkdir(parents=True, exist_ok=True)
         from optuna.storages import JournalStorage
         from optuna.storages.journal import JournalFileBackend
-        storage = JournalStorage(JournalFileBackend(str(self.folder / JOURNAL)))
-        self.study = optuna.create_study(
-            study_name=self.folder.name, storage=storage, direction="maximize",
-            load_if_exists=True)
+        journal = self.folder / JOURNAL
+        for note in prepare_journal(journal):
+            print(note, file=sys.stderr)
+        try:
+            storage = JournalStorage(JournalFileBackend(str(journal)))
+            check_trials_kept(storage, self.folder)
+            self.study = optuna.create_study(
+                study_name=self.folder.name, storage=storage, direction="maximize",
+                load_if_exists=True)
+        except UsageError:
+            raise
+        except Exception as err:  # Optuna's replay of records that do not fit together
+            first = (str(err).strip().splitlines() or [type(err).__name__])[0]
+            raise UsageError(f"{journal} cannot be read by Optuna ({first}); the study is "
+                             f"left as it is: restore {JOURNAL} from a copy, then run the "
+                             f"same command again") from None
         # Seeded by the trials already stored too, so a call that carries a study on
         # draws new levers (the same seed again would repeat the first call's draws),
         # and the same history gives the same draws.
@@ -203,6 +336,8 @@ class Search:
         self.lock = threading.Lock()
         self.stopped = threading.Event()
         self.failure: str | None = None
+        self.halt: str | None = None
+        """Why a trial stopped the call, leaving it unfinished (:class:`TrialStopped`)."""
 
     # ----------------------------------------------------------------- trials
     def run_dir(self, number: int, seed: int) -> Path:
@@ -210,7 +345,9 @@ class Search:
 
     def command(self, params: dict[str, Any], run_dir: Path, seed: int) -> list[str]:
         cfg = self.cfg
-        if last_checkpoint(run_dir).is_file():
+        # (a run killed between its config.yaml and its first checkpoint, too: resume=
+        # starts it again, where the new-run command would refuse its directory)
+        if has_checkpoint(run_dir) or unstarted_run(run_dir):
             return [sys.executable, str(self.script), f"resume={run_dir}"]
         return [sys.executable, str(self.script), f"experiment={cfg.base}",
                 f"env={cfg.env}", f"reward={cfg.reward}", f"seed={seed}",
@@ -222,6 +359,13 @@ class Search:
 
     def train_once(self, number: int, params: dict[str, Any], seed: int) -> dict:
         run_dir = self.run_dir(number, seed)
+        holder = live_holder(run_dir)
+        if holder is not None:
+            raise TrialStopped(
+                f"trial {number}'s run {run_dir} is still being written by {holder} (a "
+                f"train.py a killed search call left running; it holds "
+                f"{run_dir / LOCK_FILE}); let it end or stop it, then run the same "
+                f"command again: the trial resumes from its checkpoint")
         cmd = self.command(params, run_dir, seed)
         env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"),
                "HYDRA_FULL_ERROR": "0", "OMP_NUM_THREADS": "1"}
@@ -234,6 +378,15 @@ class Search:
         if done.returncode in (130, 143):  # Ctrl-C or SIGTERM: the run is checkpointed
             self.stopped.set()
             raise KeyboardInterrupt
+        if done.returncode < 0:  # killed by a signal (SIGKILL: the OOM killer, a user)
+            try:
+                name = signal.Signals(-done.returncode).name
+            except ValueError:
+                name = f"signal {-done.returncode}"
+            raise TrialStopped(
+                f"trial {number} seed {seed} was killed by {name}; its run {run_dir} "
+                f"keeps its last checkpoint and the trial stays unfinished: the same "
+                f"command resumes it (its log: {log})")
         if done.returncode != 0:
             raise RuntimeError(f"trial {number} seed {seed} failed (exit "
                                f"{done.returncode}); see {log}")
@@ -265,6 +418,11 @@ class Search:
             value, attrs = self.evaluate(number, params)
         except KeyboardInterrupt:
             return  # left RUNNING: the next call resumes it
+        except TrialStopped as err:  # left RUNNING too
+            with self.lock:
+                self.halt = self.halt or str(err)
+            self.stopped.set()
+            return
         except RuntimeError as err:
             with self.lock:
                 self.study.tell(number, state=self.optuna.trial.TrialState.FAIL)
@@ -323,6 +481,8 @@ class Search:
                 f.result()
         if self.failure is not None:
             raise TrialFailed(self.failure)
+        if self.halt is not None:
+            raise TrialStopped(self.halt)
         if self.stopped.is_set():
             raise KeyboardInterrupt
         return self.write()
@@ -403,6 +563,12 @@ def main(argv: Optional[Sequence[str]] = None) -> pd.DataFrame:
     cfg = parse_args(SearchConfig, sys.argv[1:] if argv is None else argv)
     if cfg.runs in ("???", ""):
         raise UsageError("runs= is required: a folder for the trials' run directories")
+    with study_lock(Path(cfg.study)):
+        return _search(cfg)
+
+
+def _search(cfg: SearchConfig) -> pd.DataFrame:
+    """:func:`main` once it holds the study's lock."""
     search = Search(cfg)
     print(f"search: study {search.folder} ({search.finished()} trials finished), "
           f"{cfg.env}/{cfg.reward}, {cfg.frames:.3g} steps per trial and seed, seeds "
@@ -413,6 +579,10 @@ def main(argv: Optional[Sequence[str]] = None) -> pd.DataFrame:
         print(f"error: {err}; the study stops asking for trials (fix the cause and "
               "run the same command again)", file=sys.stderr)
         raise SystemExit(1) from None
+    except TrialStopped as err:
+        search.write()
+        print(f"error: {err}", file=sys.stderr)
+        raise SystemExit(2) from None
     except KeyboardInterrupt:
         running = search.study.get_trials(
             deepcopy=False, states=(search.optuna.trial.TrialState.RUNNING,))
