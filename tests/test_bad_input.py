@@ -74,6 +74,9 @@ CASES = [
     ("experiments.trace", [f"run={MISSING_RUN}", "integrator=verlet"], "verlet"),
     ("experiments.perturbation", [f"run={MISSING_RUN}", "integrator=verlet"], "verlet"),
     ("experiments.evaluate", [f"run={MISSING_RUN}", "integrator=verlet"], "verlet"),
+    ("experiments.search", [], "missing mandatory value: runs"),
+    # after the search has taken its study's lock (and made the study folder for it)
+    ("experiments.search", ["runs=trial_runs"], "train_script"),
 ]
 
 
