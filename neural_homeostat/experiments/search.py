@@ -203,8 +203,8 @@ def prepare_journal(journal: Path) -> list[str]:
     other call writes it); the warnings to print.
 
     A last record a kill cut short (the file does not end in a newline) is dropped:
-    Optuna would skip it but append its next record to it, losing that one and making
-    the journal unreadable with the one after. An Optuna lock file a killed call left
+    Optuna skips it but appends its next record to it, so that record is lost too
+    (Optuna 5.1 then fails with an AttributeError asking for the next trial). An Optuna lock file a killed call left
     (``journal.log.lock``, which Optuna waits 30 s for) is removed.
 
     Raises:
