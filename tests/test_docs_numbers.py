@@ -165,10 +165,11 @@ def test_readme_is_a_front_page_that_links_every_page_of_docs():
     assert {f"docs/{p.name}" for p in PAGES} <= linked
 
 
-def test_the_integrator_figures_in_the_docs_are_those_of_the_committed_summary():
+def test_the_integrator_figures_in_the_docs_are_those_of_the_committed_summaries():
     docs = (ROOT / "docs" / "integrators.md").read_text()
-    summary = (ROOT / "results" / "diagnostics" / "2026-12-19_amd-integrators"
-               / "summary.md").read_text().splitlines()
+    summaries = sorted((ROOT / "results" / "diagnostics").glob("*_amd-integrators/summary.md"))
+    rows = {line for path in summaries for line in path.read_text().splitlines()}
     quoted = [line for line in docs.splitlines()
               if line.startswith(("| trp |", "| thermal |"))]
-    assert quoted and all(line in summary for line in quoted)
+    assert len(summaries) >= 2 and quoted
+    assert [line for line in quoted if line not in rows] == []
