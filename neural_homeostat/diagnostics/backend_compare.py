@@ -2,12 +2,14 @@
 
     python -m neural_homeostat.diagnostics.backend_compare device=cuda episodes=200
     python -m neural_homeostat.diagnostics.backend_compare device=cpu episodes=4 max_steps=30
+    python -m neural_homeostat.diagnostics.backend_compare env=thermal device=cuda
 
 Runs ``episodes`` episodes of a uniformly random policy (U(-1, 1) per action entry)
 at once on each backend, one per environment from its reset, and compares per episode
 its length, its meals, and the torso's mean height and mean speed (the quantities the
 warp physics test compares over 2 s, ``tests/envs/test_warp_physics.py``, here over
-whole episodes and with the homeostat in the loop). The two backends draw from their
+whole episodes and with the homeostat in the loop); on the thermal task also the mean
+core temperature (Celsius), which the motors' heat ties to the physics. The two backends draw from their
 own random streams (the warp env's torch generator, the batched env's numpy random
 states), so the comparison is of distributions: for each quantity the difference of
 means must be within 4 standard errors and the ratio of standard deviations within
@@ -36,7 +38,9 @@ from neural_homeostat.cli import parse_args, run_main
 from neural_homeostat.homeostasis.nutrients import NutrientModel
 
 QUANTITIES = ("length", "meals", "torso_height", "torso_speed")
-"""What is compared per episode."""
+"""What is compared per episode (every task)."""
+THERMAL_QUANTITIES = QUANTITIES + ("body_temperature",)
+"""What is compared per episode of the thermal task (a body with a temperature)."""
 MAX_Z = 4.0
 """Largest accepted difference of means, in standard errors."""
 STD_RATIO = (0.7, 1.4)
@@ -48,7 +52,8 @@ class CompareConfig:
     """Random-policy episodes on env.backend=warp against the CPU batched env."""
 
     env: str = "trp"
-    """The task (the warp backend refuses thermal)."""
+    """The task: trp or thermal (its hill is made MuJoCo's on warp by
+    :mod:`neural_homeostat.envs.warp_hfield`)."""
     episodes: int = 200
     """Episodes per backend, run at once (one per environment)."""
     max_steps: int = 2000
@@ -117,11 +122,11 @@ def _rollout(env, actions, episodes: int, max_steps: int, nq: int, xp,
                                          else alive).sum())}
 
 
-def compare(warp: dict, cpu: dict) -> dict:
-    """Per quantity: means, standard deviations, the z of the difference of means and
-    whether it passes (:data:`MAX_Z`, :data:`STD_RATIO`)."""
+def compare(warp: dict, cpu: dict, names: Sequence[str] = QUANTITIES) -> dict:
+    """Per quantity of ``names``: means, standard deviations, the z of the difference
+    of means and whether it passes (:data:`MAX_Z`, :data:`STD_RATIO`)."""
     rows = {}
-    for name in QUANTITIES:
+    for name in names:
         a, b = warp[name], cpu[name]
         se = math.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b))
         z = (a.mean() - b.mean()) / se if se > 0 else 0.0
@@ -155,8 +160,21 @@ def run(cfg: CompareConfig) -> dict:
                        backend="batched", physics_threads=threads, unit_actions=False)
     rng = np.random.default_rng(cfg.seed)
     d = cpu_env.action_dim
+    thermal = hasattr(composer_env.task, "heat_model")
+    names = THERMAL_QUANTITIES if thermal else QUANTITIES
+    extras = {}
+    if thermal:  # interoception (nutrient, normalised temperature) -> Celsius
+        heat = composer_env.task.heat_model
+        low, span = heat.low_celsius, heat.high_celsius - heat.low_celsius
+
+        def body_temperature(out):  # HeatModel.denormalise, on the env's own arrays
+            x = out["interoception"][:, 1]
+            x = x.double() if hasattr(x, "double") else x.astype(np.float64)
+            return low + 0.5 * (x + 1.0) * span
+
+        extras["body_temperature"] = body_temperature
     cpu = _rollout(cpu_env, lambda: rng.uniform(-1.0, 1.0, (n, d)), n, cfg.max_steps,
-                   nq, np)
+                   nq, np, extras)
     cpu_env.close()
     warp_env = make_env(cfg.env, reward, num_envs=n, seed=cfg.seed,
                         max_episode_steps=cfg.max_steps, task_overrides=overrides,
@@ -169,8 +187,8 @@ def run(cfg: CompareConfig) -> dict:
                                 dtype=torch.float64) - 1.0
 
     warp = _rollout(warp_env, warp_actions, n, cfg.max_steps, nq,
-                    array_namespace(torch.zeros(1)))
-    rows = compare(warp["values"], cpu["values"])
+                    array_namespace(torch.zeros(1)), extras)
+    rows = compare(warp["values"], cpu["values"], names)
     return {"env": cfg.env, "device": cfg.device, "episodes": n,
             "max_steps": cfg.max_steps, "nutrient_decay": nutrient_decay(cfg),
             "reward": cfg.reward, "seed": cfg.seed,
