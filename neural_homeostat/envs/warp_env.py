@@ -51,8 +51,11 @@ class WarpHomeostatEnv:
     """``num_envs`` environments of ``task`` on ``device`` (see the module docstring).
 
     Args:
-      task: the registry name (``trp``, ``trp3``; the thermal terrain is refused by
-        :func:`~neural_homeostat.envs.warp_physics.check_supported`).
+      task: the registry name (``trp``, ``trp3``; the thermal task's hill is refused
+        by :class:`~neural_homeostat.envs.warp_physics.WarpPhysics` until its
+        corrected contacts, :mod:`~neural_homeostat.envs.warp_hfield`, are checked
+        episode by episode; a ``terrain_per_episode`` is refused here: the worlds
+        share the model's one terrain).
       reward: the reward definition (its death semantics set the done flags).
       num_envs: environments stepped together (thousands on a GPU).
       seed: seeds the shared model and the env's torch generator.
@@ -89,6 +92,9 @@ class WarpHomeostatEnv:
         self._gate = ActionGate((int(num_envs), self._task.action_size),
                                 nonfinite_actions)
         cfg = self._task.config
+        if getattr(cfg, "terrain_per_episode", False):
+            raise ValueError("the warp env shares one terrain across its environments: "
+                             "use terrain_per_episode=False or env.backend=composer")
         self._cfg = cfg
         model, data = composer_env.physics.model.ptr, composer_env.physics.data.ptr
         self.physics = WarpPhysics(model, data, num_envs, cfg.physics.substeps, device,

@@ -48,29 +48,21 @@ class WarpUnsupportedError(ValueError):
     """The model uses a feature that MuJoCo Warp would simulate differently."""
 
 
-def check_supported(model: mujoco.MjModel) -> None:
-    """Refuses models that MuJoCo Warp 4.0 would simulate with a different physics.
+def check_supported(model: mujoco.MjModel) -> dict[int, float]:
+    """The pair margin of each heightfield whose contacts the warp backend makes
+    MuJoCo's (:mod:`~neural_homeostat.envs.warp_hfield`), by geom id; raises
+    :class:`WarpUnsupportedError` for a model that MuJoCo Warp would simulate with a
+    different physics (a heightfield whose contacts that module cannot correct).
 
-    Heightfield contacts with a margin: MuJoCo Warp 4.0.0 finds them with a distance
-    about 1.5 x the pair's margin smaller than MuJoCo does, so feet standing within the
-    margin of the thermal task's terrain penetrate it by about a centimetre (measured
-    against ``mj_forward`` at the same state: MuJoCo 0.0189 m, Warp -0.0111 m, with the
-    reference's 0.02 m pair margin). Rather than a silently different physics, the
-    warp backend does not run such a model.
-    """
-    hfield = model.geom_type == mujoco.mjtGeom.mjGEOM_HFIELD
-    if not hfield.any():
-        return
-    collides = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
-    others = ~hfield & collides
-    pair_margin = model.geom_margin[hfield].max() + (
-        model.geom_margin[others].max() if others.any() else 0.0)
-    if pair_margin > 0:
-        raise WarpUnsupportedError(
-            "MuJoCo Warp 4.0 misplaces heightfield contacts that have a margin (the "
-            f"terrain's contacts here have {pair_margin:g} m), so the thermal task's "
-            "terrain would have a different physics on env.backend=warp; use "
-            "env.backend=batched for it")
+    MuJoCo Warp 4.1 misplaces heightfield contacts that have a margin (the thermal
+    task's hill: -0.0105 m where MuJoCo has 0.0195 m for the walker at rest);
+    needs warp installed (:func:`require_warp`)."""
+    from neural_homeostat.envs import warp_hfield
+
+    try:
+        return warp_hfield.hfield_margins(model)
+    except warp_hfield.HFieldUnsupportedError as err:
+        raise WarpUnsupportedError(f"{err}; use env.backend=batched for it") from None
 
 
 def warp_device(device: str | torch.device) -> str:
@@ -99,26 +91,46 @@ class WarpPhysics:
         the 8 joint limits one; MuJoCo Warp's own default, sized from the start state,
         overflows once the walker lands).
       graph: capture the control step as a CUDA graph (None: on CUDA devices).
+      hfield_contacts: simulate a heightfield that has a contact margin with the
+        correction of :mod:`~neural_homeostat.envs.warp_hfield` (False: refuse it,
+        as the backend does until the thermal task's episodes are checked against
+        the CPU backend, ``diagnostics/backend_compare env=thermal``).
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, num_envs: int,
                  substeps: int, device: str | torch.device = "cuda",
                  nconmax: Optional[int] = 32, njmax: Optional[int] = 160,
-                 graph: Optional[bool] = None) -> None:
+                 graph: Optional[bool] = None, hfield_contacts: bool = False) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
-        check_supported(model)
         self._wp, self._mjw = require_warp()
         wp, mjw = self._wp, self._mjw
+        margins = check_supported(model)
+        if any(m > 0 for m in margins.values()) and not hfield_contacts:
+            raise WarpUnsupportedError(
+                "MuJoCo Warp 4.1 misplaces heightfield contacts that have a margin (the "
+                f"terrain's contacts here have {max(margins.values()):g} m); the "
+                "correction (neural_homeostat/envs/warp_hfield.py) gives MuJoCo's "
+                "contacts but its episodes are not yet checked against the CPU "
+                "backend, so the warp backend refuses this terrain: use "
+                "env.backend=batched for it")
         self.device = warp_device(device)
         self.torch_device = torch.device("cpu" if self.device == "cpu" else self.device)
         self.num_envs = int(num_envs)
         self.substeps = int(substeps)
         self.mj_model = model
+        self.hfield_margins = margins
+        """Pair margin per heightfield geom whose contacts are made MuJoCo's, metres."""
         with wp.ScopedDevice(self.device):
-            self.model = mjw.put_model(model)
+            if margins:
+                from neural_homeostat.envs import warp_hfield
+                self.model = mjw.put_model(warp_hfield.warp_model(model, margins))
+                self.model.callback.contactfilter = warp_hfield.HFieldContacts(
+                    margins, model.ngeom, self.device)
+            else:
+                self.model = mjw.put_model(model)
             self.data = mjw.put_data(model, data, nworld=self.num_envs, nconmax=nconmax,
                                      njmax=njmax)
         d = self.data
@@ -129,7 +141,7 @@ class WarpPhysics:
         self.ctrl = wp.to_torch(d.ctrl)
         """Actuator controls, (num_envs, nu): write the action here before :meth:`step`."""
         self._xpos = wp.to_torch(d.xpos)
-        self._xmat = wp.to_torch(d.xmat)
+        self._xquat = wp.to_torch(d.xquat)
         self._stale = False  # a reset moved worlds since the kinematics were computed
         self._warmstart = wp.to_torch(d.qacc_warmstart)
         self._time = wp.to_torch(d.time)
@@ -161,10 +173,11 @@ class WarpPhysics:
         return self._xpos
 
     @property
-    def xmat(self) -> torch.Tensor:
-        """Body orientations, (num_envs, nbody, 3, 3) row-major rotation matrices."""
+    def xquat(self) -> torch.Tensor:
+        """Body orientations, (num_envs, nbody, 4) unit quaternions (w, x, y, z)
+        (MuJoCo Warp 4.1 keeps no rotation matrices of bodies)."""
         self._fresh_kinematics()
-        return self._xmat
+        return self._xquat
 
     def _fresh_kinematics(self) -> None:
         if self._stale:
@@ -181,7 +194,7 @@ class WarpPhysics:
                 self._substeps()
 
     def forward(self) -> None:
-        """Recomputes positions-dependent quantities (xpos, xmat, ...) of every world."""
+        """Recomputes positions-dependent quantities (xpos, xquat, ...) of every world."""
         with self._wp.ScopedDevice(self.device):
             self._mjw.forward(self.model, self.data)
         self._stale = False
@@ -194,7 +207,7 @@ class WarpPhysics:
 
         The same kernels run whatever the mask holds (an empty one included), and
         nothing is read back to the host, so the env may call this every step. The
-        kinematics (:attr:`xpos`, :attr:`xmat`) are recomputed when next read; the
+        kinematics (:attr:`xpos`, :attr:`xquat`) are recomputed when next read; the
         next :meth:`step` computes its own from the new poses (MuJoCo's step starts
         with a forward pass), so it does not need them."""
         mask = mask.to(device=self.torch_device, dtype=torch.bool)

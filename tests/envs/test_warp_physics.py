@@ -107,13 +107,24 @@ def test_a_missing_install_is_one_error_naming_the_fix(monkeypatch):
 
 
 def test_the_thermal_terrain_is_refused_not_simulated_otherwise():
-    # MuJoCo Warp 4.0 finds heightfield contacts within a margin at the wrong distance
-    # (measured: -0.0111 m where MuJoCo has 0.0189 m), so it must not run silently.
+    # MuJoCo Warp 4.1 finds heightfield contacts within a margin at the wrong distance
+    # (measured: -0.0105 m where MuJoCo has 0.0195 m); its correction
+    # (tests/envs/test_warp_hfield.py) is opt-in until the episodes are checked.
     env = neural_homeostat.load("thermal", seed=0)
     env.reset()
     with pytest.raises(warp_physics.WarpUnsupportedError, match="env.backend=batched"):
         warp_physics.WarpPhysics(env.physics.model.ptr, env.physics.data.ptr,
                                  num_envs=1, substeps=5, device="cpu")
+
+
+def test_a_terrain_drawn_per_episode_is_refused_not_shared_silently():
+    # the warp env keeps the one terrain compiled in the model for all its worlds
+    from neural_homeostat.envs.warp_env import WarpHomeostatEnv
+    from neural_homeostat.homeostasis.rewards import PAPER_REWARDS
+    config = neural_homeostat.make_config("thermal", terrain_per_episode=True)
+    with pytest.raises(ValueError, match="terrain_per_episode=False"):
+        WarpHomeostatEnv("thermal", PAPER_REWARDS["shaped"], num_envs=1, device="cpu",
+                         config=config)
 
 
 def test_under_random_actions_torso_height_and_speed_are_distributed_as_on_the_cpu():
