@@ -24,7 +24,7 @@ callback runs :class:`HFieldContacts`, which restores MuJoCo's values on the
 heightfield's contacts: ``dist = d + m``, ``includemargin = m`` and the point moved
 ``m / 2`` back along the normal. What remains different is MuJoCo Warp's own choice of
 at most 4 contacts per geom pair (MuJoCo keeps one per prism) and a raise along z where
-MuJoCo inflates along the surface normal (``m (1 - cos slope)``: 0.2 mm at a slope of
+MuJoCo inflates along the surface normal (``m (1 - cos slope)``: 0.4 mm at a slope of
 0.2 rad); ``tests/envs/test_warp_hfield.py`` compares the contacts on the hill.
 
 Imported only by :class:`~neural_homeostat.envs.warp_physics.WarpPhysics`, after
