@@ -108,6 +108,18 @@ def warp_model(model: mujoco.MjModel, margins: dict[int, float]) -> mujoco.MjMod
     return out
 
 
+def warp_data(model: mujoco.MjModel, data: mujoco.MjData) -> mujoco.MjData:
+    """``data``'s state as a state of :func:`warp_model`'s ``model``, with its geoms
+    placed: MuJoCo Warp places the world's own geoms (the hill) once, from the data it
+    is given (``put_data``), never again."""
+    out = mujoco.MjData(model)
+    out.time = data.time
+    out.qpos[:], out.qvel[:] = data.qpos, data.qvel
+    out.act[:], out.ctrl[:] = data.act, data.ctrl
+    mujoco.mj_forward(model, out)
+    return out
+
+
 @wp.kernel
 def _restore_contacts(nacon: wp.array(dtype=int), geom: wp.array(dtype=wp.vec2i),
                       margin: wp.array(dtype=float), frame: wp.array(dtype=wp.mat33),
@@ -152,4 +164,5 @@ class HFieldContacts:
                   outputs=[c.dist, c.pos, c.includemargin])
 
 
-__all__ = ["HFieldContacts", "HFieldUnsupportedError", "hfield_margins", "warp_model"]
+__all__ = ["HFieldContacts", "HFieldUnsupportedError", "hfield_margins", "warp_data",
+           "warp_model"]

@@ -126,7 +126,9 @@ class WarpPhysics:
         with wp.ScopedDevice(self.device):
             if margins:
                 from neural_homeostat.envs import warp_hfield
-                self.model = mjw.put_model(warp_hfield.warp_model(model, margins))
+                model = warp_hfield.warp_model(model, margins)
+                data = warp_hfield.warp_data(model, data)
+                self.model = mjw.put_model(model)
                 self.model.callback.contactfilter = warp_hfield.HFieldContacts(
                     margins, model.ngeom, self.device)
             else:

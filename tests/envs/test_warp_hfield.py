@@ -42,7 +42,7 @@ def _spots(arena) -> dict[str, np.ndarray]:
 
 
 def _states(env) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Per spot: the walker settled on its feet for 1.5 s of zero torque (MuJoCo), and
+    """Per spot: the walker settled on its feet for 1 s of zero torque (MuJoCo), and
     the walker upside down with its torso 1 cm above the ground (inside the 2 cm
     margin)."""
     physics, arena = env.physics, env.task.arena
@@ -58,7 +58,7 @@ def _states(env) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         data.qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
         data.qpos[7:] = 0.0
         data.qvel[:] = 0.0
-        mujoco.mj_step(model, data, 150)
+        mujoco.mj_step(model, data, 100)
         states[f"feet on the {name}"] = (data.qpos.copy(), np.zeros(nv))
         flipped = data.qpos.copy()
         flipped[2] = arena.ground_height(xy) + 0.25 + 0.01
