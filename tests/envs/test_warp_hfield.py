@@ -122,8 +122,8 @@ def test_the_hill_is_corrected_and_the_cpu_model_is_left_as_compiled(hill):
 @pytest.mark.xfail(reason="the correction is not in effect yet: MuJoCo Warp 4.1 keeps "
                    "the hill's geom_xpos at the unraised place (world geoms are placed "
                    "once; put_data of warp_data did not move it, measured 2026-12-20), "
-                   "so Warp finds no contact for the settled feet; strict: once it takes effect this "
-                   "test fails until the mark is removed", strict=True)
+                   "so Warp finds no contact for the settled feet; strict: once it "
+                   "takes effect this test fails until the mark is removed", strict=True)
 def test_heightfield_contacts_are_mujocos_within_a_millimetre(hill):
     env, states, physics = hill
     model = env.physics.model.ptr
