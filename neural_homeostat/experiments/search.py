@@ -204,8 +204,9 @@ def prepare_journal(journal: Path) -> list[str]:
 
     A last record a kill cut short (the file does not end in a newline) is dropped:
     Optuna skips it but appends its next record to it, so that record is lost too
-    (Optuna 5.1 then fails with an AttributeError asking for the next trial). An Optuna lock file a killed call left
-    (``journal.log.lock``, which Optuna waits 30 s for) is removed.
+    (Optuna 5.1 then fails with an AttributeError asking for the next trial). An Optuna
+    lock file a killed call left (``journal.log.lock``, which Optuna waits 30 s for) is
+    removed.
 
     Raises:
       UsageError: a complete line is no record (the file was damaged otherwise);

@@ -193,6 +193,6 @@ def terminate_as_interrupt():
         signal.signal(signal.SIGTERM, previous)
 
 
-__all__ = ["CtrlC", "Terminated", "cpu_vendor", "machine_kind", "TrainingInterrupted", "TrainingTerminated",
-           "interrupted", "raise_terminated", "stopped", "terminate_as_interrupt",
+__all__ = ["CtrlC", "Terminated", "TrainingInterrupted", "TrainingTerminated",
+           "cpu_vendor", "machine_kind", "interrupted", "raise_terminated", "stopped", "terminate_as_interrupt",
            "torch_threads", "watch_ctrl_c"]
