@@ -194,5 +194,5 @@ def terminate_as_interrupt():
 
 
 __all__ = ["CtrlC", "Terminated", "TrainingInterrupted", "TrainingTerminated",
-           "cpu_vendor", "machine_kind", "interrupted", "raise_terminated", "stopped", "terminate_as_interrupt",
-           "torch_threads", "watch_ctrl_c"]
+           "cpu_vendor", "machine_kind", "interrupted", "raise_terminated", "stopped",
+           "terminate_as_interrupt", "torch_threads", "watch_ctrl_c"]
