@@ -12,8 +12,8 @@ whole episodes and with the homeostat in the loop); on the thermal task also the
 core temperature (Celsius), which the motors' heat ties to the physics. The two
 backends draw from their own random streams (the warp env's torch generator, the
 batched env's numpy random states), so the comparison is of distributions: for each
-quantity the difference of means must be within 4 standard errors and the ratio of standard deviations within
-(0.7, 1.4), as in that test.
+quantity the difference of means must be within 4 standard errors and the ratio of
+standard deviations within (0.7, 1.4), as in that test.
 
 A random walker starves: at the task's default decay its episodes last 5,500 to 7,700
 control steps (``results/random_policy.csv``). To fit a short GPU check the default
