@@ -1,5 +1,10 @@
 """Heightfield contacts on MuJoCo Warp where MuJoCo puts them (the thermal task's hill).
 
+**Status (2026-12-20): written, not yet in effect.** MuJoCo Warp places the world's
+geoms once and kept the hill at its unraised place, so the raise below does not reach
+its collider; the contact test (``tests/envs/test_warp_hfield.py``) is a strict xfail
+and the warp backend refuses the thermal terrain (``hfield_contacts=False``).
+
 MuJoCo and MuJoCo Warp both collide a geom with a heightfield prism by prism (two
 triangular prisms per grid cell), with a convex collider that inflates the shapes by
 the pair's contact margin ``m``. They inflate differently:

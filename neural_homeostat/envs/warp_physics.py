@@ -111,10 +111,9 @@ class WarpPhysics:
         if any(m > 0 for m in margins.values()) and not hfield_contacts:
             raise WarpUnsupportedError(
                 "MuJoCo Warp 4.1 misplaces heightfield contacts that have a margin (the "
-                f"terrain's contacts here have {max(margins.values()):g} m); the "
-                "correction (neural_homeostat/envs/warp_hfield.py) gives MuJoCo's "
-                "contacts but its episodes are not yet checked against the CPU "
-                "backend, so the warp backend refuses this terrain: use "
+                f"terrain's contacts here have {max(margins.values()):g} m), and the "
+                "project's correction (neural_homeostat/envs/warp_hfield.py) does not "
+                "take effect yet, so the warp backend refuses this terrain: use "
                 "env.backend=batched for it")
         self.device = warp_device(device)
         self.torch_device = torch.device("cpu" if self.device == "cpu" else self.device)
