@@ -142,12 +142,7 @@ def agreement(values: dict[str, np.ndarray], reference: dict[str, np.ndarray],
               quantities: Sequence[str], max_z: float) -> dict[str, dict]:
     """Per quantity: ``backend_compare.compare``'s means, standard deviations and z
     (of ``values`` against ``reference``), and ``agrees``: ``|z| < max_z``."""
-    saved = backend_compare.QUANTITIES
-    try:
-        backend_compare.QUANTITIES = tuple(quantities)
-        rows = backend_compare.compare(values, reference)
-    finally:
-        backend_compare.QUANTITIES = saved
+    rows = backend_compare.compare(values, reference, tuple(quantities))
     return {name: {"mean": r["warp_mean"], "rk4_mean": r["cpu_mean"],
                    "std": r["warp_std"], "rk4_std": r["cpu_std"],
                    "se": float(np.sqrt(r["warp_std"] ** 2 / len(values[name])
