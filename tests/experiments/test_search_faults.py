@@ -104,6 +104,13 @@ def lines(capsys, prefix: str) -> list[str]:
     return [line for line in capsys.readouterr().err.splitlines() if line.startswith(prefix)]
 
 
+def one_error(capsys) -> str:
+    """The one ``error:`` line on stderr (there must be exactly one)."""
+    errors = lines(capsys, "error:")
+    assert len(errors) == 1, errors
+    return errors[0]
+
+
 def calls(root: Path) -> list[str]:
     return (root / "runs" / "calls.txt").read_text().splitlines()
 
@@ -164,11 +171,10 @@ def test_a_call_killed_mid_trial_waits_for_the_train_py_it_left_then_resumes_the
         child.join(60)
         # its train.py trains on: the next call waits for it, and fails no trial
         assert status(args(tmp_path, fake, "trials=1")) == 2
-        errors = lines(capsys, "error:")
-        assert len(errors) == 1
-        assert errors[0].startswith(f"error: trial 0's run {run_dir} is still being "
+        error = one_error(capsys)
+        assert error.startswith(f"error: trial 0's run {run_dir} is still being "
                                     f"written by PID {orphan} on {HOST}")
-        assert "the trial resumes from its checkpoint" in errors[0]
+        assert "the trial resumes from its checkpoint" in error
     finally:
         kill(orphan)  # the trial's train.py, mid-trial
     wait_for(lambda: live_holder(run_dir) is None, "the kill to release the run")
@@ -185,11 +191,10 @@ def test_a_trial_whose_train_py_is_killed_stays_unfinished_and_the_next_call_res
     run_dir = tmp_path / "runs" / "trial_0000_seed1000"
     monkeypatch.setenv("FAKE_TRAIN", "kill")
     assert status(args(tmp_path, fake, "trials=1")) == 2
-    errors = lines(capsys, "error:")
-    assert len(errors) == 1
-    assert errors[0].startswith(f"error: trial 0 seed 1000 was killed by SIGKILL; its "
+    error = one_error(capsys)
+    assert error.startswith(f"error: trial 0 seed 1000 was killed by SIGKILL; its "
                                 f"run {run_dir} keeps its last checkpoint")
-    assert "the same command resumes it" in errors[0]
+    assert "the same command resumes it" in error
     assert list(trials(tmp_path)["state"]) == ["RUNNING"]  # not FAIL
     monkeypatch.delenv("FAKE_TRAIN")
     assert status(args(tmp_path, fake, "trials=1")) == 0
@@ -215,11 +220,10 @@ def test_a_second_call_on_a_study_refuses_in_one_line_naming_the_first(
     try:
         before = journal.read_bytes()
         assert status(args(tmp_path, fake, "trials=2")) == 2
-        errors = lines(capsys, "error:")
-        assert len(errors) == 1
-        assert errors[0].startswith(f"error: study={tmp_path / 'study'}: ")
-        assert f"PID {child.pid} on {HOST}" in errors[0]
-        assert "one search call at a time per study" in errors[0]
+        error = one_error(capsys)
+        assert error.startswith(f"error: study={tmp_path / 'study'}: ")
+        assert f"PID {child.pid} on {HOST}" in error
+        assert "one search call at a time per study" in error
         assert journal.read_bytes() == before  # nothing asked, nothing written
     finally:
         kill(child.pid)
@@ -282,10 +286,9 @@ def test_a_journal_with_a_damaged_line_is_refused_in_one_line_and_changes_nothin
     journal.write_bytes(first + b"\n\x00\x00\x00garbage\n" + rest)
     before = {p: p.read_bytes() for p in (journal, journal.with_name(search.TRIALS))}
     assert status(args(tmp_path, fake, "trials=2")) == 2
-    errors = lines(capsys, "error:")
-    assert len(errors) == 1
-    assert errors[0].startswith(f"error: {journal} is damaged: line 2 of ")
-    assert "git checkout" in errors[0] and "cut it before line 2" in errors[0]
+    error = one_error(capsys)
+    assert error.startswith(f"error: {journal} is damaged: line 2 of ")
+    assert "git checkout" in error and "cut it before line 2" in error
     assert {p: p.read_bytes() for p in before} == before
     assert len(calls(tmp_path)) == 1  # no trial started
 
@@ -297,9 +300,8 @@ def test_a_journal_that_lost_its_trials_is_refused_and_trials_csv_is_kept(
     table = journal.with_name(search.TRIALS)
     before = table.read_bytes()
     assert status(args(tmp_path, fake, "trials=2")) == 2
-    errors = lines(capsys, "error:")
-    assert len(errors) == 1
-    assert errors[0].startswith(f"error: {table} lists trial 0 that {journal} does not "
+    error = one_error(capsys)
+    assert error.startswith(f"error: {table} lists trial 0 that {journal} does not "
                                 f"hold")
     assert table.read_bytes() == before and journal.read_bytes() == b""
 
