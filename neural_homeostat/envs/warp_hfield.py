@@ -1,44 +1,38 @@
 """Heightfield contacts on MuJoCo Warp where MuJoCo puts them (the thermal task's hill).
 
-**Status (2026-12-20): written, not yet in effect.** MuJoCo Warp places the world's
-geoms once and kept the hill at its unraised place, so the raise below does not reach
-its collider; the contact test (``tests/envs/test_warp_hfield.py``) is a strict xfail
-and the warp backend refuses the thermal terrain (``hfield_contacts=False``).
-
 MuJoCo and MuJoCo Warp both collide a geom with a heightfield prism by prism (two
 triangular prisms per grid cell), with a convex collider that inflates the shapes by
-the pair's contact margin ``m``. They inflate differently:
+the pair's contact margin ``m``. Both find a contact while the real gap ``g`` between
+the geom and the surface is below ``m``, but they inflate differently:
 
 - MuJoCo (``mjc_ConvexHField``) inflates the prism and the geom by ``m / 2`` each,
   and reports ``dist = m + d``, where ``d`` (< 0) is the penetration of the inflated
-  shapes: the real gap. The contact point is halfway across the inflated overlap.
+  shapes: the real gap ``g``. The contact point is halfway across the gap.
 - MuJoCo Warp 4.1.0 and 4.2.0 (``ccd_hfield_kernel_builder`` in
   ``mujoco_warp/_src/collision_convex.py``) raise the prism's top by the whole ``m``
-  *and* inflate the geom by ``m / 2``, and report ``d`` itself: a contact ``1.5 m``
-  closer than MuJoCo's (-0.0105 m where MuJoCo has 0.0195 m for the walker at rest
-  with the reference's 0.02 m), at a point ``m / 4`` higher
+  *and* inflate the geom by ``m / 2``, and report ``d`` itself: ``g - 1.5 m``, a contact
+  ``1.5 m`` closer than MuJoCo's (-0.0105 m where MuJoCo has 0.0195 m for the walker
+  at rest with the reference's 0.02 m), at a point ``m / 4`` further from the surface
   (``results/diagnostics/2026-12-20_warp-hfield/``).
 
-This module does not change what MuJoCo (the CPU backends) compiles. It builds the
-model MuJoCo Warp gets (:func:`warp_model`) with each heightfield raised by ``m``
-along its own z axis and its geom margin set so the pair's margin is 0: then Warp's
-collider inflates nothing, finds exactly the contacts whose real gap is below ``m``
-(the prism-height test, the early-out of its GJK and the detection all line up), and
-reports ``d = gap - m``. After each collision pass, MuJoCo Warp's ``contactfilter``
-callback runs :class:`HFieldContacts`, which restores MuJoCo's values on the
-heightfield's contacts: ``dist = d + m``, ``includemargin = m`` and the point moved
-``m / 2`` back along the normal. What remains different is MuJoCo Warp's own choice of
-at most 4 contacts per geom pair (MuJoCo keeps one per prism) and a raise along z where
-MuJoCo inflates along the surface normal (``m (1 - cos slope)``: 0.4 mm at a slope of
-0.2 rad); ``tests/envs/test_warp_hfield.py`` compares the contacts on the hill.
+This module changes neither the model MuJoCo compiles nor the one MuJoCo Warp gets.
+After each collision pass, MuJoCo Warp's ``contactfilter`` callback runs
+:class:`HFieldContacts`, which gives the heightfield's contacts MuJoCo's values:
+``dist = d + 1.5 m``, ``includemargin = m`` and the point moved ``m / 4`` back along
+the normal, towards the surface; a contact whose real gap is ``m`` or more (Warp's
+inflated shapes touch up to ``1.5 m``) is taken out of the constraint solver, as MuJoCo
+never makes it. What remains different is MuJoCo Warp's own choice of
+at most 4 contacts per geom pair (MuJoCo keeps one per prism), and, on a slope of angle
+``a``, a prism raised along z where MuJoCo inflates along the surface normal: the
+distance is then ``m (1 - cos a)`` short (0.4 mm at 0.2 rad, the hill's steepest is
+less). ``tests/envs/test_warp_hfield.py`` compares the contacts on the hill with
+MuJoCo's.
 
 Imported only by :class:`~neural_homeostat.envs.warp_physics.WarpPhysics`, after
 ``warp`` is known to be installed.
 """
 
 from __future__ import annotations
-
-import copy
 
 import mujoco
 import numpy as np
@@ -51,8 +45,9 @@ class HFieldUnsupportedError(ValueError):
 
 CONVEX_PARTNERS = (int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE))
 """Geom types whose heightfield contacts are corrected (and tested): the walker's.
-MuJoCo Warp's collider shrinks these to a point or a segment before its GJK, which the
-raise relies on; other types are refused."""
+MuJoCo Warp's collider shrinks these to a point or a segment and inflates that by their
+radius and ``m / 2``, which the correction's ``1.5 m`` relies on; other types are
+refused."""
 
 
 def _can_collide(model: mujoco.MjModel, a: int, b: int) -> bool:
@@ -100,36 +95,16 @@ def hfield_margins(model: mujoco.MjModel) -> dict[int, float]:
     return margins
 
 
-def warp_model(model: mujoco.MjModel, margins: dict[int, float]) -> mujoco.MjModel:
-    """A copy of ``model`` for MuJoCo Warp: each heightfield of ``margins`` raised by
-    its pair margin ``m`` along its z axis, with the pair margin 0 (its geom margin
-    minus its partners'). ``model`` itself is not changed."""
-    out = copy.deepcopy(model)
-    for h, m in margins.items():
-        axis = np.empty(9)
-        mujoco.mju_quat2Mat(axis, model.geom_quat[h])
-        out.geom_pos[h] = model.geom_pos[h] + m * axis.reshape(3, 3)[:, 2]
-        out.geom_margin[h] = model.geom_margin[h] - m  # partner margin + this = 0
-    return out
-
-
-def warp_data(model: mujoco.MjModel, data: mujoco.MjData) -> mujoco.MjData:
-    """``data``'s state as a state of :func:`warp_model`'s ``model``, with its geoms
-    placed: MuJoCo Warp places the world's own geoms (the hill) once, from the data it
-    is given (``put_data``), never again."""
-    out = mujoco.MjData(model)
-    out.time = data.time
-    out.qpos[:], out.qvel[:] = data.qpos, data.qvel
-    out.act[:], out.ctrl[:] = data.act, data.ctrl
-    mujoco.mj_forward(model, out)
-    return out
+CONSTRAINT_FLAG = wp.constant(1)
+"""MuJoCo Warp's ``ContactType.CONSTRAINT`` bit of a contact's ``type``: the contact
+enters the constraint solver."""
 
 
 @wp.kernel
 def _restore_contacts(nacon: wp.array(dtype=int), geom: wp.array(dtype=wp.vec2i),
                       margin: wp.array(dtype=float), frame: wp.array(dtype=wp.mat33),
                       dist: wp.array(dtype=float), pos: wp.array(dtype=wp.vec3),
-                      includemargin: wp.array(dtype=float)):
+                      includemargin: wp.array(dtype=float), kind: wp.array(dtype=int)):
     i = wp.tid()
     if i >= nacon[0]:
         return
@@ -140,14 +115,18 @@ def _restore_contacts(nacon: wp.array(dtype=int), geom: wp.array(dtype=wp.vec2i)
     # the normal points from geom 1 to geom 2; the point moves towards the heightfield
     side = wp.where(margin[pair[0]] > 0.0, 1.0, -1.0)
     normal = wp.vec3(frame[i][0, 0], frame[i][0, 1], frame[i][0, 2])
-    dist[i] = dist[i] + m
-    pos[i] = pos[i] - (0.5 * m * side) * normal
+    dist[i] = dist[i] + 1.5 * m
+    pos[i] = pos[i] - (0.25 * m * side) * normal
     includemargin[i] = m
+    # Warp's inflated shapes also touch where the real gap is in [m, 1.5 m), where
+    # MuJoCo finds no contact: such a contact leaves the constraint solver.
+    if dist[i] >= m and (kind[i] & CONSTRAINT_FLAG) != 0:
+        kind[i] = kind[i] - CONSTRAINT_FLAG
 
 
 class HFieldContacts:
-    """MuJoCo Warp's ``contactfilter`` callback that gives the raised heightfields'
-    contacts MuJoCo's distance, margin and point (see the module docstring).
+    """MuJoCo Warp's ``contactfilter`` callback that gives the heightfields' contacts
+    MuJoCo's distance, margin and point (see the module docstring).
 
     Args:
       margins: pair margin per heightfield geom id (:func:`hfield_margins`).
@@ -166,8 +145,7 @@ class HFieldContacts:
         c = d.contact
         wp.launch(_restore_contacts, dim=d.naconmax,
                   inputs=[d.nacon, c.geom, self._margin, c.frame],
-                  outputs=[c.dist, c.pos, c.includemargin])
+                  outputs=[c.dist, c.pos, c.includemargin, c.type])
 
 
-__all__ = ["HFieldContacts", "HFieldUnsupportedError", "hfield_margins", "warp_data",
-           "warp_model"]
+__all__ = ["HFieldContacts", "HFieldUnsupportedError", "hfield_margins"]

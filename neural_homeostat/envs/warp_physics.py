@@ -123,15 +123,11 @@ class WarpPhysics:
         self.hfield_margins = margins
         """Pair margin per heightfield geom whose contacts are made MuJoCo's, metres."""
         with wp.ScopedDevice(self.device):
+            self.model = mjw.put_model(model)
             if margins:
                 from neural_homeostat.envs import warp_hfield
-                model = warp_hfield.warp_model(model, margins)
-                data = warp_hfield.warp_data(model, data)
-                self.model = mjw.put_model(model)
                 self.model.callback.contactfilter = warp_hfield.HFieldContacts(
                     margins, model.ngeom, self.device)
-            else:
-                self.model = mjw.put_model(model)
             self.data = mjw.put_data(model, data, nworld=self.num_envs, nconmax=nconmax,
                                      njmax=njmax)
         d = self.data

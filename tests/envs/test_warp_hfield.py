@@ -18,7 +18,12 @@ pytest.importorskip("mujoco_warp", reason="MuJoCo Warp is not installed: "
 from neural_homeostat.envs import warp_hfield  # noqa: E402
 
 TOLERANCE = 1e-3
-"""Contact distances and points agree to this, in metres."""
+"""The deepest contact's distance and point agree to this, in metres (measured
+2026-12-20: within 0.12 mm in every state)."""
+SPREAD = 1e-2
+"""MuJoCo Warp's other contacts of a pair (at most 3, spread around the deepest on its
+own choice of prisms) lie within this of one of MuJoCo's points, in metres (measured:
+within 5.5 mm, on the torso of radius 0.25 m)."""
 FLIPPED = np.array([0.0, 1.0, 0.0, 0.0])
 """Upside down: the torso is the walker's lowest geom."""
 
@@ -60,8 +65,8 @@ def _states(env) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         data.qvel[:] = 0.0
         mujoco.mj_step(model, data, 100)
         states[f"feet on the {name}"] = (data.qpos.copy(), np.zeros(nv))
-        flipped = data.qpos.copy()
-        flipped[2] = arena.ground_height(xy) + 0.25 + 0.01
+        flipped = data.qpos.copy()  # where the feet settled, which may have slid
+        flipped[2] = arena.ground_height(flipped[None, :2])[0] + 0.25 + 0.01
         flipped[3:7] = FLIPPED
         states[f"torso on the {name}"] = (flipped, np.zeros(nv))
     return states
@@ -79,13 +84,15 @@ def _mujoco_contacts(model, qpos) -> dict[tuple[int, int], np.ndarray]:
 
 
 def _warp_contacts(physics, world: int) -> dict[tuple[int, int], np.ndarray]:
+    """MuJoCo Warp's contacts that enter the constraint solver, as _mujoco_contacts."""
     c = physics.data.contact
     n = min(int(physics.data.nacon.numpy()[0]), physics.data.naconmax)
     geom, worlds = c.geom.numpy()[:n], c.worldid.numpy()[:n]
+    solved = (c.type.numpy()[:n] & warp_hfield.CONSTRAINT_FLAG) != 0
     rows = np.concatenate([c.dist.numpy()[:n, None], c.pos.numpy()[:n]], axis=1)
     out: dict[tuple[int, int], list] = {}
-    for g, w, row in zip(geom, worlds, rows):
-        if w == world:
+    for g, w, row, keep in zip(geom, worlds, rows, solved):
+        if w == world and keep:
             out.setdefault((int(g[0]), int(g[1])), []).append(row)
     return {k: np.array(v) for k, v in out.items()}
 
@@ -119,11 +126,6 @@ def test_the_hill_is_corrected_and_the_cpu_model_is_left_as_compiled(hill):
     assert model.geom_pos[ground][2] == 0.0
 
 
-@pytest.mark.xfail(reason="the correction is not in effect yet: MuJoCo Warp 4.1 keeps "
-                   "the hill's geom_xpos at the unraised place (world geoms are placed "
-                   "once; put_data of warp_data did not move it, measured 2026-12-20), "
-                   "so Warp finds no contact for the settled feet; strict: once it "
-                   "takes effect this test fails until the mark is removed", strict=True)
 def test_heightfield_contacts_are_mujocos_within_a_millimetre(hill):
     env, states, physics = hill
     model = env.physics.model.ptr
@@ -141,13 +143,23 @@ def test_heightfield_contacts_are_mujocos_within_a_millimetre(hill):
             np.testing.assert_allclose(warp_rows[np.argmin(warp_rows[:, 0])],
                                        rows[np.argmin(rows[:, 0])], atol=TOLERANCE,
                                        err_msg=f"{name} {pair}")
-            # and every other is one of MuJoCo's (Warp keeps at most 4 per pair)
+            # and every other lies among MuJoCo's: a distance in the range of
+            # MuJoCo's for the pair, below the margin, at a point near one of MuJoCo's
+            # (Warp keeps at most 4 per pair, MuJoCo one per prism)
+            margin = model.geom_margin[pair[0]] + model.geom_margin[pair[1]]
             for row in warp_rows:
-                assert np.abs(rows - row).max(axis=1).min() < TOLERANCE, (name, pair)
+                assert rows[:, 0].min() - TOLERANCE < row[0] < rows[:, 0].max() + TOLERANCE
+                assert row[0] < margin, (name, pair)
+                assert np.linalg.norm(rows[:, 1:] - row[1:], axis=1).min() < SPREAD
             assert len(warp_rows) <= len(rows), (name, pair)
             bodies = {int(model.geom_bodyid[g]) for g in pair}
             touched.add("torso" if torso in bodies else "foot")
     assert touched == {"torso", "foot"}
+
+
+def test_the_constraint_flag_is_mujoco_warps():
+    from mujoco_warp._src.types import ContactType
+    assert warp_hfield.CONSTRAINT_FLAG == int(ContactType.CONSTRAINT)
 
 
 def test_the_margins_of_a_heightfields_partners_must_agree():
