@@ -88,6 +88,7 @@ class ClipKLPPOLoss(ClipPPOLoss):
         )
         self.register_coeff_buffer("kl_coeff", float(kl_coeff))
         self._log_ratio: torch.Tensor | None = None
+        self._policy = _direct_policy(actor_network)
 
     @property
     def out_keys(self) -> list[str]:
@@ -98,6 +99,23 @@ class ClipKLPPOLoss(ClipPPOLoss):
     @out_keys.setter
     def out_keys(self, values: list[str]) -> None:
         self._out_keys = values
+
+    def _get_cur_log_prob(self, tensordict: TensorDictBase, params=None):
+        # TorchRL's own hook for this (see its NotImplementedError): for the project's
+        # actor (a network writing the distribution's parameters, then the
+        # distribution) the network is called on the observation and the distribution
+        # built from its outputs directly, the same operations as get_dist without the
+        # tensordict modules around them. Any other actor, or other parameters (a
+        # target actor), takes TorchRL's path.
+        if self._policy is None or params is not None:
+            return super()._get_cur_log_prob(tensordict, params)
+        net, in_key, names, distribution, kwargs = self._policy
+        action = tensordict.get(self.tensor_keys.action)
+        if action.requires_grad:
+            raise RuntimeError(
+                f"tensordict stored {self.tensor_keys.action} requires grad.")
+        dist = distribution(**dict(zip(names, net(tensordict.get(in_key)))), **kwargs)
+        return dist.log_prob(action), dist, False
 
     def _log_weight(self, tensordict: TensorDictBase, adv_shape: torch.Size):
         # ClipPPOLoss computes log rho = new - old log-prob here; keep it (with its
@@ -122,6 +140,23 @@ class ClipKLPPOLoss(ClipPPOLoss):
         td_out.set("kl_estimate",
                    self._reduce_loss(kl.detach(), tensordict, reduction="mean").squeeze(-1))
         return td_out
+
+
+def _direct_policy(actor: object) -> tuple | None:
+    """``(net, input key, parameter names, distribution class, its other kwargs)`` of
+    an actor that is a :class:`TensorDictModule` of one input whose outputs are the
+    inputs of the distribution module that follows it (the project's
+    :func:`~neural_homeostat.agents.models.make_actor`); None for any other actor."""
+    if not isinstance(actor, ProbabilisticTensorDictSequential) or len(actor.module) != 2:
+        return None
+    params, dist = actor.module
+    if (type(params) is not TensorDictModule or len(params.in_keys) != 1
+            or list(params.out_keys) != list(getattr(dist, "in_keys", ()))
+            or not hasattr(dist, "distribution_class")):
+        return None
+    names = tuple(getattr(dist, "dist_keys", None) or dist.in_keys)
+    kwargs = dict(getattr(dist, "distribution_kwargs", None) or {})
+    return params.module, params.in_keys[0], names, dist.distribution_class, kwargs
 
 
 def total_loss(losses: TensorDictBase) -> torch.Tensor:

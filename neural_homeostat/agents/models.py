@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import InteractionType, TensorDictModule
 from torch import nn
 from torchrl.data import Bounded
@@ -162,6 +163,20 @@ def make_actor(obs_dim: int, action_dim: int, hidden: Sequence[int] = (256, 64),
     )
 
 
+class ValueNetwork(ValueOperator):
+    """TorchRL's :class:`~torchrl.modules.ValueOperator` that, called on a tensordict
+    alone, runs its network on the observation and writes the value in place, without
+    tensordict.nn's dispatch around the call (the same operations; the PPO loss calls
+    the critic once per minibatch, where that dispatch costs more than a small
+    minibatch's arithmetic hides). Any other call takes ValueOperator's path."""
+
+    def forward(self, tensordict: TensorDictBase | None = None, *args, **kwargs):
+        if args or kwargs or not isinstance(tensordict, TensorDictBase):
+            return super().forward(tensordict, *args, **kwargs)
+        tensordict.set(self.out_keys[0], self.module(tensordict.get(self.in_keys[0])))
+        return tensordict
+
+
 def make_critic(obs_dim: int, hidden: Sequence[int] = (256, 64),
                 activation: str | type[nn.Module] = nn.Tanh, hidden_gain: float = 1.0,
                 output_gain: float = 1.0, norm: nn.Module | None = None,
@@ -183,4 +198,4 @@ def make_critic(obs_dim: int, hidden: Sequence[int] = (256, 64),
     features = hidden[-1] if hidden else obs_dim
     net = nn.Sequential(_trunk(obs_dim, hidden, activation, hidden_gain, norm, layer_norm),
                         _orthogonal_linear(features, 1, output_gain))
-    return ValueOperator(net, in_keys=[OBSERVATION_KEY], out_keys=[VALUE_KEY])
+    return ValueNetwork(net, in_keys=[OBSERVATION_KEY], out_keys=[VALUE_KEY])

@@ -11,6 +11,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 from torch import distributions as D
+from torchrl.modules import ValueOperator
 
 from neural_homeostat.agents.loss import (LOSS_KEYS, ClipKLPPOLoss, standardise_advantage,
                                           total_loss)
@@ -181,3 +182,45 @@ def test_standardise_advantage_uses_the_whole_batch_not_each_environment():
     assert td["advantage"].std(correction=0).item() == pytest.approx(1.0, abs=1e-5)
     # Per environment the means stay apart: it was not standardised per environment.
     assert td["advantage"].mean(dim=(1, 2)).std() > 0.5
+
+
+def _loss_and_grads(loss, actor, critic, td):
+    for p in [*actor.parameters(), *critic.parameters()]:
+        p.grad = None
+    out = loss(td.clone())
+    total_loss(out).backward()
+    return out, [p.grad.clone() for p in [*actor.parameters(), *critic.parameters()]]
+
+
+def test_the_direct_policy_and_critic_calls_are_torchrls_bit_for_bit(nets):
+    # The loss calls the project's actor network and critic without tensordict.nn's
+    # modules around them; TorchRL's own path (the actor's get_dist, ValueOperator's
+    # forward) must give the same bits, values and gradients alike.
+    actor, critic = nets
+    td = hand_batch(actor, critic)
+    direct = ClipKLPPOLoss(actor, critic)
+    assert direct._policy is not None
+    out, grads = _loss_and_grads(direct, actor, critic, td)
+    plain_critic = ValueOperator(critic.module, in_keys=critic.in_keys,
+                                 out_keys=critic.out_keys)  # the same network
+    torchrl_path = ClipKLPPOLoss(actor, plain_critic)
+    torchrl_path._policy = None
+    ref, ref_grads = _loss_and_grads(torchrl_path, actor, critic, td)
+    for key in ref.keys():
+        assert torch.equal(out[key], ref[key]), key
+    for got, want in zip(grads, ref_grads):
+        assert torch.equal(got, want)
+
+
+def test_another_actor_takes_torchrls_path(nets):
+    from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictSequential
+    actor, critic = nets
+    assert ClipKLPPOLoss(actor, critic)._policy is not None
+    # an actor whose network is itself a sequence of modules is not the project's
+    wrapped = ProbabilisticTensorDictSequential(TensorDictSequential(actor.module[0]),
+                                                actor.module[1])
+    loss = ClipKLPPOLoss(wrapped, critic)
+    assert loss._policy is None
+    td = hand_batch(actor, critic)
+    ref = ClipKLPPOLoss(actor, critic)(td.clone())
+    assert torch.allclose(loss(td.clone())["loss_objective"], ref["loss_objective"])
