@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # One short run on a GPU machine that gives every figure of the GPU backend, in about
-# 8 minutes of machine time (install and kernel compilation included):
+# 9 minutes of machine time (install and kernel compilation included):
 #   bash scripts/gpu_check.sh OUT            (OUT: the one folder everything goes to)
 #   bash scripts/gpu_check.sh --dry-run OUT  (the same parts on device=cpu, tiny sizes)
-# Parts, each under its own timeout (seconds; 480 s in all):
+# Parts, each under its own timeout (seconds; 535 s in all):
 #   install        45  pip install -e ".[gpu]" over the machine's torch (skipped if
 #                      present)
 #   bench         120  the GPU bench of TRP at 1,024 / 4,096 / 16,384 environments:
@@ -12,8 +12,7 @@
 #                      time is train's)
 #   bench_thermal  60  the same for the thermal task (its hill: envs/warp_hfield.py)
 #                      at 1,024 / 4,096 environments (the heightfield's kernels
-#                      compile here); while warp refuses the hill, its one line is
-#                      recorded in thermal_refused.txt and train_thermal is skipped
+#                      compile here)
 #   train         100  python train.py experiment=gpu iterations=3 (one test run at
 #                      the end, capped at 2,000 steps): collect and update seconds per
 #                      iteration
@@ -22,6 +21,8 @@
 #                      batched env, at ten times the nutrient decay (episodes of about
 #                      600 steps, not the default's 6,000), capped at 2,000 steps
 #                      (diagnostics/backend_compare)
+#   compare_thermal 55 the same on the thermal task (its hill's corrected contacts;
+#                      the mean core temperature compared too)
 # It commits nothing. On failure it prints one line naming the part and exits 1.
 set -euo pipefail
 
@@ -79,15 +80,9 @@ run_part bench 120 "$py" -m neural_homeostat.diagnostics.bench env=trp backend=w
     device=$device skip_iteration=true out="$out/bench_trp.json" "${bench_args[@]}"
 cat "$out/bench.txt"
 
-# While the warp backend refuses the thermal task's hill (WarpPhysics, hfield_contacts)
-# the refusal's one line is the result (thermal_refused.txt) and its training is skipped.
-thermal=1
 run_part bench_thermal 60 "$py" -m neural_homeostat.diagnostics.bench env=thermal \
     backend=warp device=$device skip_iteration=true out="$out/bench_thermal.json" \
-    "${thermal_bench_args[@]}" || {
-    grep -m1 "refuses this terrain" "$out/bench_thermal.txt" \
-        > "$out/thermal_refused.txt" || exit 1  # failed, not refused
-    thermal=0; }
+    "${thermal_bench_args[@]}"
 cat "$out/bench_thermal.txt"
 
 iterations() {  # iterations RUN_DIR: collect and update seconds per iteration
@@ -109,16 +104,18 @@ run_part train 100 "$py" train.py experiment=gpu progress=false \
 iterations "$out/train_trp" > "$out/train_iterations.txt"
 cat "$out/train_iterations.txt"
 
-if [[ $thermal -eq 1 ]]; then
-    run_part train_thermal 100 "$py" train.py experiment=gpu env=thermal progress=false \
-        hydra.run.dir="$out/train_thermal" "${train_args[@]}"
-    iterations "$out/train_thermal" > "$out/train_thermal_iterations.txt"
-    cat "$out/train_thermal_iterations.txt"
-fi
+run_part train_thermal 100 "$py" train.py experiment=gpu env=thermal progress=false \
+    hydra.run.dir="$out/train_thermal" "${train_args[@]}"
+iterations "$out/train_thermal" > "$out/train_thermal_iterations.txt"
+cat "$out/train_thermal_iterations.txt"
 
 run_part compare 55 "$py" -m neural_homeostat.diagnostics.backend_compare \
     device=$device out="$out/compare_trp.json" "${compare_args[@]}"
 cat "$out/compare.txt"
+
+run_part compare_thermal 55 "$py" -m neural_homeostat.diagnostics.backend_compare \
+    env=thermal device=$device out="$out/compare_thermal.json" "${compare_args[@]}"
+cat "$out/compare_thermal.txt"
 
 part=""
 echo "gpu_check: done in ${SECONDS} s; results in $out"

@@ -195,8 +195,6 @@ BAD_COMMAND_LINES = [
     (("experiment=tiny", "agent.lr=inf"), "agent.lr must be finite"),
     (("experiment=tiny", "seed=-1"), "seed must lie in [0, 2**32), got -1"),
     (("experiment=tiny", f"seed={2**70}"), f"seed must lie in [0, 2**32), got {2**70}"),
-    (("experiment=tiny", "env=thermal", "env.backend=warp", "device=cpu"),
-     "env.backend=batched"),
     (("experiment=tiny", "env.backend=warp", "collector.backend=torchrl"),
      "collector.backend=fast"),
 ]

@@ -51,11 +51,10 @@ class WarpHomeostatEnv:
     """``num_envs`` environments of ``task`` on ``device`` (see the module docstring).
 
     Args:
-      task: the registry name (``trp``, ``trp3``; the thermal task's hill is refused
-        by :class:`~neural_homeostat.envs.warp_physics.WarpPhysics` until its
-        corrected contacts, :mod:`~neural_homeostat.envs.warp_hfield`, are checked
-        episode by episode; a ``terrain_per_episode`` is refused here: the worlds
-        share the model's one terrain).
+      task: the registry name (``trp``, ``trp3``, ``thermal``: its hill's contacts
+        are made MuJoCo's by :mod:`~neural_homeostat.envs.warp_hfield`; a
+        ``terrain_per_episode`` is refused here: the worlds share the model's one
+        terrain).
       reward: the reward definition (its death semantics set the done flags).
       num_envs: environments stepped together (thousands on a GPU).
       seed: seeds the shared model and the env's torch generator.

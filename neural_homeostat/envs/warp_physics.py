@@ -91,16 +91,16 @@ class WarpPhysics:
         the 8 joint limits one; MuJoCo Warp's own default, sized from the start state,
         overflows once the walker lands).
       graph: capture the control step as a CUDA graph (None: on CUDA devices).
-      hfield_contacts: simulate a heightfield that has a contact margin with the
-        correction of :mod:`~neural_homeostat.envs.warp_hfield` (False: refuse it,
-        as the backend does until the thermal task's episodes are checked against
-        the CPU backend, ``diagnostics/backend_compare env=thermal``).
+
+    A heightfield with a contact margin (the thermal task's hill) gets MuJoCo's
+    contacts through :mod:`~neural_homeostat.envs.warp_hfield`'s correction, which
+    MuJoCo Warp 4.1 needs (its own are ``1.5 m`` too close).
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, num_envs: int,
                  substeps: int, device: str | torch.device = "cuda",
                  nconmax: Optional[int] = 32, njmax: Optional[int] = 160,
-                 graph: Optional[bool] = None, hfield_contacts: bool = False) -> None:
+                 graph: Optional[bool] = None) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         if substeps < 1:
@@ -108,13 +108,6 @@ class WarpPhysics:
         self._wp, self._mjw = require_warp()
         wp, mjw = self._wp, self._mjw
         margins = check_supported(model)
-        if any(m > 0 for m in margins.values()) and not hfield_contacts:
-            raise WarpUnsupportedError(
-                "MuJoCo Warp 4.1 misplaces heightfield contacts that have a margin (the "
-                f"terrain's contacts here have {max(margins.values()):g} m), and the "
-                "project's correction (neural_homeostat/envs/warp_hfield.py) does not "
-                "take effect yet, so the warp backend refuses this terrain: use "
-                "env.backend=batched for it")
         self.device = warp_device(device)
         self.torch_device = torch.device("cpu" if self.device == "cpu" else self.device)
         self.num_envs = int(num_envs)

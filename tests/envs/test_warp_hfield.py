@@ -105,7 +105,7 @@ def hill():
     model = env.physics.model.ptr
     physics = warp_physics.WarpPhysics(model, env.physics.data.ptr,
                                        num_envs=len(states), substeps=5, device="cpu",
-                                       nconmax=64, njmax=400, hfield_contacts=True)
+                                       nconmax=64, njmax=400)
     # Positions, then kinematics and the collision pass (with the correcting callback)
     # only: the contacts need no more, and warp compiles fewer kernels.
     physics.qpos.copy_(torch.as_tensor(np.stack([q for q, _ in states.values()])))

@@ -106,17 +106,6 @@ def test_a_missing_install_is_one_error_naming_the_fix(monkeypatch):
         warp_physics.require_warp()
 
 
-def test_the_thermal_terrain_is_refused_not_simulated_otherwise():
-    # MuJoCo Warp 4.1 finds heightfield contacts within a margin at the wrong distance
-    # (measured: -0.0105 m where MuJoCo has 0.0195 m); its correction
-    # (tests/envs/test_warp_hfield.py) is opt-in until the episodes are checked.
-    env = neural_homeostat.load("thermal", seed=0)
-    env.reset()
-    with pytest.raises(warp_physics.WarpUnsupportedError, match="env.backend=batched"):
-        warp_physics.WarpPhysics(env.physics.model.ptr, env.physics.data.ptr,
-                                 num_envs=1, substeps=5, device="cpu")
-
-
 def test_a_terrain_drawn_per_episode_is_refused_not_shared_silently():
     # the warp env keeps the one terrain compiled in the model for all its worlds
     from neural_homeostat.envs.warp_env import WarpHomeostatEnv
@@ -127,12 +116,15 @@ def test_a_terrain_drawn_per_episode_is_refused_not_shared_silently():
                          config=config)
 
 
-def test_under_random_actions_torso_height_and_speed_are_distributed_as_on_the_cpu():
+@pytest.mark.parametrize("task", ["trp", "thermal"])
+def test_under_random_actions_torso_height_and_speed_are_distributed_as_on_the_cpu(task):
     # Beyond a few steps two solvers' contact trajectories drift apart (float32 and
     # its own solver); what must agree is the distribution. 128 walkers from the
-    # composer's reset distribution, 2 s of the same random actions on both backends.
+    # composer's reset distribution, 2 s of the same random actions on both backends;
+    # on the thermal task's hill, with the heightfield's contacts corrected
+    # (neural_homeostat/envs/warp_hfield.py).
     worlds, steps = 128, 40
-    env = neural_homeostat.load("trp", seed=11)
+    env = neural_homeostat.load(task, seed=11)
     states = []
     for _ in range(worlds):
         env.reset()
