@@ -199,7 +199,7 @@ def run(cfg: CompareConfig) -> dict:
 
 def format_table(res: dict) -> str:
     lines = [f"env={res['env']} random policy, {res['episodes']} episodes per backend "
-             f"(nutrient_decay={res['nutrient_decay']}, cap {res['max_steps']} steps): "
+             f"(nutrient_decay={res['nutrient_decay']:.6g}, cap {res['max_steps']} steps): "
              f"warp on {res['device']} {res['warp_seconds']:.1f} s, cpu batched "
              f"{res['cpu_seconds']:.1f} s",
              f"{'quantity':<14}{'warp mean':>11}{'cpu mean':>11}{'warp std':>10}"
