@@ -155,17 +155,25 @@ def draw(points: pd.DataFrame, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharey="row")
+    # one colour per rung (the same on every reward), one line style per reward
+    rungs = sorted(points.rung.unique())
+    colours = plt.get_cmap("tab20")
+    styles = {"shaped": "-", "homeo": "--", "biased": "-.", "cartpole": ":"}
     for run, group in points.groupby("run"):
+        first = group.iloc[0]
+        look = dict(color=colours(rungs.index(first.rung) % 20),
+                    linestyle=styles.get(first.reward, "-"), marker="o", label=run)
         for col, x in enumerate(("frames", "hours")):
             for row, y in enumerate(("test_length", "meals")):
-                axes[row, col].plot(group[x], group[y], marker="o", label=run)
+                axes[row, col].plot(group[x], group[y], **look)
     for col, label in enumerate(("frames (environment steps)",
                                  "training hours (collection + update)")):
         axes[1, col].set_xlabel(label)
     axes[0, 0].set_ylabel("mean test length (control steps)")
     axes[1, 0].set_ylabel("meals per test episode")
     axes[0, 1].legend(fontsize=7)
-    fig.suptitle("Recipe ladder (issue 29): one line per rung run")
+    fig.suptitle("Recipe ladder (issue 29): one line per rung run; colour: the rung, "
+                 "line: the reward")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
