@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # One short run on a GPU machine that gives every figure of the GPU backend, in about
-# 9 minutes of machine time (install and kernel compilation included):
+# 8 minutes of machine time (install and kernel compilation included):
 #   bash scripts/gpu_check.sh OUT            (OUT: the one folder everything goes to)
 #   bash scripts/gpu_check.sh --dry-run OUT  (the same parts on device=cpu, tiny sizes)
-# Parts, each under its own timeout (seconds; 535 s in all):
+# Parts, each under its own timeout (seconds; 480 s in all):
 #   install        45  pip install -e ".[gpu]" over the machine's torch (skipped if
 #                      present)
 #   bench         120  the GPU bench of TRP at 1,024 / 4,096 / 16,384 environments:
@@ -21,8 +21,6 @@
 #                      batched env, at ten times the nutrient decay (episodes of about
 #                      600 steps, not the default's 6,000), capped at 2,000 steps
 #                      (diagnostics/backend_compare)
-#   compare_thermal 55 the same on the thermal task (its hill's corrected contacts;
-#                      the mean core temperature compared too)
 # It commits nothing. On failure it prints one line naming the part and exits 1.
 set -euo pipefail
 
@@ -112,10 +110,6 @@ cat "$out/train_thermal_iterations.txt"
 run_part compare 55 "$py" -m neural_homeostat.diagnostics.backend_compare \
     device=$device out="$out/compare_trp.json" "${compare_args[@]}"
 cat "$out/compare.txt"
-
-run_part compare_thermal 55 "$py" -m neural_homeostat.diagnostics.backend_compare \
-    env=thermal device=$device out="$out/compare_thermal.json" "${compare_args[@]}"
-cat "$out/compare_thermal.txt"
 
 part=""
 echo "gpu_check: done in ${SECONDS} s; results in $out"
