@@ -105,9 +105,9 @@ class ClipKLPPOLoss(ClipPPOLoss):
         # actor (a network writing the distribution's parameters, then the
         # distribution) the network is called on the observation and the distribution
         # built from its outputs directly, the same operations as get_dist without the
-        # tensordict modules around them. Any other actor, or other parameters (a
-        # target actor), takes TorchRL's path.
-        if self._policy is None or params is not None:
+        # tensordict modules around them. Any other actor, other parameters (a
+        # target actor) or a functional loss takes TorchRL's path.
+        if self._policy is None or params is not None or self.functional:
             return super()._get_cur_log_prob(tensordict, params)
         net, in_key, names, distribution, kwargs = self._policy
         action = tensordict.get(self.tensor_keys.action)

@@ -63,7 +63,9 @@ def hfield_margins(model: mujoco.MjModel) -> dict[int, float]:
 
     Raises :class:`HFieldUnsupportedError` where one number cannot stand for the
     heightfield's pairs: partners with different margins, a gap, an explicit
-    ``<pair>`` with the heightfield, or a partner that is not a sphere or a capsule."""
+    ``<pair>`` with the heightfield, or a partner that is not a sphere or a capsule;
+    and for a model that enables sleeping (MuJoCo Warp's second collision pass would
+    meet the correction twice)."""
     hfields = np.flatnonzero(model.geom_type == int(mujoco.mjtGeom.mjGEOM_HFIELD))
     margins = {}
     for h in hfields:
@@ -71,6 +73,12 @@ def hfield_margins(model: mujoco.MjModel) -> dict[int, float]:
         if not partners:
             continue
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(h)) or f"geom {h}"
+        if model.opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_SLEEP):
+            # with sleeping on, MuJoCo Warp runs a second collision pass that appends
+            # contacts, and the callback would correct the first pass's twice
+            raise HFieldUnsupportedError(
+                f"the heightfield {name!r} has contacts and the model enables sleeping; "
+                "the warp backend corrects heightfield contacts without sleeping only")
         pair = {float(model.geom_margin[h] + model.geom_margin[g]) for g in partners}
         if len(pair) > 1:
             raise HFieldUnsupportedError(

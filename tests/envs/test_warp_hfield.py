@@ -176,3 +176,17 @@ def test_the_margins_of_a_heightfields_partners_must_agree():
     finally:
         model.geom_margin[geom] = saved
     assert warp_physics.check_supported(model)
+
+
+def test_a_model_that_sleeps_is_refused_not_corrected_twice():
+    env = neural_homeostat.load("thermal", seed=0)
+    env.reset()
+    model = env.physics.model.ptr
+    saved = model.opt.enableflags
+    model.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    try:
+        with pytest.raises(warp_physics.WarpUnsupportedError, match="sleeping"):
+            warp_physics.check_supported(model)
+    finally:
+        model.opt.enableflags = saved
+    assert warp_physics.check_supported(model)
