@@ -117,7 +117,7 @@ class WarpPhysics:
         """Pair margin per heightfield geom whose contacts are made MuJoCo's, metres."""
         with wp.ScopedDevice(self.device):
             self.model = mjw.put_model(model)
-            if margins:
+            if any(m > 0 for m in margins.values()):  # a zero margin needs no correction
                 from neural_homeostat.envs import warp_hfield
                 self.model.callback.contactfilter = warp_hfield.HFieldContacts(
                     margins, model.ngeom, self.device)
