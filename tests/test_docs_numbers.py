@@ -122,13 +122,16 @@ def test_the_measured_times_in_readmes_install_and_test_are_in_that_days_diagnos
     section = _section(README.read_text(), heading)
     sentences = [x for x in section.splitlines() if x.startswith("Measured ")]
     assert len(sentences) == 1, f"README's {heading} has no one line starting 'Measured'"
-    date = re.match(r"Measured (\d{4}-\d{2}-\d{2}) ", sentences[0]).group(1)
-    files = sorted((ROOT / "results" / "diagnostics").glob(f"{date}_*/*"))
+    first = re.match(r"Measured (\d{4}-\d{2}-\d{2}) ", sentences[0])
+    assert first, f"README's {heading}: 'Measured' is not followed by a date (YYYY-MM-DD)"
+    dates = sorted(set(re.findall(r"\d{4}-\d{2}-\d{2}", sentences[0])))
+    files = sorted(p for date in dates
+                   for p in (ROOT / "results" / "diagnostics").glob(f"{date}_*/*"))
     committed = "".join(p.read_text() for p in files if p.suffix in {".md", ".txt"})
     minutes = re.findall(r"(\d+(?:\.\d+)?(?:–\d+(?:\.\d+)?)?) min\b", sentences[0])
     assert minutes
     missing = [m for m in minutes if f"{m} min" not in committed]
-    assert not missing, f"{missing} of {heading} not in results/diagnostics/{date}_*/"
+    assert not missing, f"{missing} of {heading} not in results/diagnostics/{dates}_*/"
 
 
 def test_github_slugs_drop_punctuation_but_keep_hyphens_and_underscores():
