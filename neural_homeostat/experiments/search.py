@@ -26,6 +26,9 @@ interrupted"):
   waited for (one ``error:`` line naming it), never taken for a failed trial; a
   trial whose ``train.py`` is killed by a signal stops the call in one ``error:``
   line, the trial unfinished, not failed;
+- a call stopped by SIGTERM (Slurm's ``scancel`` or time limit, ``kill``): the
+  signal is passed on to its trials' ``train.py``, which checkpoint and exit, and the
+  call ends as a Ctrl-C does, exit status 143, its trials unfinished for the next call;
 - two calls on one study: the second refuses in one ``error:`` line naming the
   first (the study folder's ``.lock``, as a run directory's, :mod:`~neural_homeostat.runs.lock`);
 - a journal a kill cut short: its half-written last record is dropped with one
@@ -336,6 +339,10 @@ class Search:
         self.study.set_user_attr("base", cfg.base)
         self.lock = threading.Lock()
         self.stopped = threading.Event()
+        self.children: set[subprocess.Popen] = set()
+        """The trials' ``train.py`` processes now running (a SIGTERM is passed on)."""
+        self.signal: str | None = None
+        """The signal that stopped this call (SIGTERM), if one did."""
         self.failure: str | None = None
         self.halt: str | None = None
         """Why a trial stopped the call, leaving it unfinished (:class:`TrialStopped`)."""
@@ -373,8 +380,17 @@ class Search:
         log = run_dir.with_suffix(".log")
         t0 = time.time()
         with open(log, "a") as out:
-            done = subprocess.run(cmd, cwd=self.script.parent, env=env, stdout=out,
-                                  stderr=subprocess.STDOUT)
+            with self.lock:  # no trial starts once a SIGTERM has been passed on
+                if self.stopped.is_set() and self.signal is not None:
+                    raise KeyboardInterrupt
+                done = subprocess.Popen(cmd, cwd=self.script.parent, env=env,
+                                        stdout=out, stderr=subprocess.STDOUT)
+                self.children.add(done)
+            try:
+                done.wait()
+            finally:
+                with self.lock:
+                    self.children.discard(done)
         wall = time.time() - t0
         if done.returncode in (130, 143):  # Ctrl-C or SIGTERM: the run is checkpointed
             self.stopped.set()
@@ -398,6 +414,20 @@ class Search:
         return {"length": float(summary["eval"]["eval/length_mean"]),
                 "frames": int(summary["frames"]), "train_s": train_s, "wall_s": wall,
                 "load1": os.getloadavg()[0], "cpu": cpu_model()}
+
+    def terminate(self, signum: int, frame=None) -> None:
+        """The handler of SIGTERM (Slurm's ``scancel`` and time limit, ``kill``): the
+        signal is passed on to every trial's ``train.py``, which checkpoints and exits
+        with 143, and no new trial starts; the call then stops as a Ctrl-C does,
+        its trials left unfinished for the next call. Without it the trials'
+        ``train.py`` would train on, orphaned, after the call is gone."""
+        with self.lock:
+            self.signal = signal.Signals(signum).name
+            self.stopped.set()
+            children = list(self.children)
+        for child in children:
+            with contextlib.suppress(ProcessLookupError):
+                child.send_signal(signum)
 
     def evaluate(self, number: int, params: dict[str, Any]) -> tuple[float, dict]:
         results = [self.train_once(number, params, seed) for seed in self.seeds]
@@ -574,6 +604,8 @@ def _search(cfg: SearchConfig) -> pd.DataFrame:
     print(f"search: study {search.folder} ({search.finished()} trials finished), "
           f"{cfg.env}/{cfg.reward}, {cfg.frames:.3g} steps per trial and seed, seeds "
           f"{cfg.seeds}, {cfg.jobs} at once, on {cpu_model()}")
+    handles = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, search.terminate) if handles else None
     try:
         table = search.run()
     except TrialFailed as err:
@@ -588,10 +620,14 @@ def _search(cfg: SearchConfig) -> pd.DataFrame:
         running = search.study.get_trials(
             deepcopy=False, states=(search.optuna.trial.TrialState.RUNNING,))
         search.write()
-        print(f"\nsearch: interrupted; {search.finished()} trials finished, "
+        by = f" by {search.signal}" if search.signal else ""
+        print(f"\nsearch: interrupted{by}; {search.finished()} trials finished, "
               f"{len(running)} left running (their runs checkpointed); the same "
               "command carries the study on", file=sys.stderr)
-        raise SystemExit(130) from None
+        raise SystemExit(143 if search.signal else 130) from None
+    finally:
+        if handles:
+            signal.signal(signal.SIGTERM, previous)
     done = table[table["state"] == "COMPLETE"].sort_values("objective", ascending=False)
     print(done.head(5).to_string(index=False))
     print(f"trials: {search.folder / TRIALS}; figure: {search.folder / FIGURE}")

@@ -34,7 +34,8 @@ FORK = multiprocessing.get_context("fork")
 
 FAKE_TRAIN = r'''
 """A stand-in for train.py: the files and the lock a real run leaves, at once.
-FAKE_TRAIN=hang: a new run checkpoints, then waits to be killed (20 min at most);
+FAKE_TRAIN=hang: a new run checkpoints, then waits to be killed (20 min at most; a
+SIGTERM ends it with 143, as train.py's checkpoint-and-exit does);
 FAKE_TRAIN=kill: a new run checkpoints, then kills itself with SIGKILL."""
 import fcntl, json, os, signal, socket, sys, time
 from pathlib import Path
@@ -59,6 +60,7 @@ if not resume:
     (run / "checkpoints" / "last.pt").write_text("iteration 1\n")
     mode = os.environ.get("FAKE_TRAIN")
     if mode == "hang":
+        signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
         (run.parent / "hanging.tmp").write_text(str(os.getpid()))
         os.rename(run.parent / "hanging.tmp", run.parent / "hanging")
         for _ in range(24000):
@@ -184,6 +186,35 @@ def test_a_call_killed_mid_trial_waits_for_the_train_py_it_left_then_resumes_the
     first, *rest = calls(tmp_path)
     assert rest == [f"resume={run_dir}"]  # the same run, continued
     assert f"agent.lr={stored_params(tmp_path)['agent.lr']}" in first.split()
+
+
+def test_a_call_stopped_by_sigterm_passes_it_to_its_train_py_and_the_next_call_resumes(
+        tmp_path, fake):
+    # SIGTERM is what Slurm sends at scancel and at a job's time limit: it goes to the
+    # search process only, not to its trials' train.py (as a terminal's Ctrl-C would)
+    child, trainer = hanging_search(tmp_path, fake)
+    try:
+        os.kill(child.pid, signal.SIGTERM)
+        child.join(60)
+        assert child.exitcode == 143  # "requeue me", as train.py's own
+        # the trial's train.py was stopped too, not left training orphaned
+        assert wait_for(lambda: not alive(trainer), "the trial's train.py to stop", 30)
+    finally:
+        kill(trainer)
+        kill(child.pid)
+    assert list(trials(tmp_path)["state"]) == ["RUNNING"]  # unfinished, not failed
+    run_dir = tmp_path / "runs" / "trial_0000_seed1000"
+    assert status(args(tmp_path, fake, "trials=1")) == 0
+    assert list(trials(tmp_path)["state"]) == ["COMPLETE"]
+    assert calls(tmp_path)[1:] == [f"resume={run_dir}"]  # the same run, continued
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return not Path(f"/proc/{pid}/stat").read_text().split(") ")[-1].startswith("Z")
 
 
 def test_a_trial_whose_train_py_is_killed_stays_unfinished_and_the_next_call_resumes_it(
