@@ -626,8 +626,8 @@ def _search(cfg: SearchConfig) -> pd.DataFrame:
               "command carries the study on", file=sys.stderr)
         raise SystemExit(143 if search.signal else 130) from None
     finally:
-        if handles:
-            signal.signal(signal.SIGTERM, previous)
+        if handles:  # (None: a handler installed outside Python, not restorable)
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
     done = table[table["state"] == "COMPLETE"].sort_values("objective", ascending=False)
     print(done.head(5).to_string(index=False))
     print(f"trials: {search.folder / TRIALS}; figure: {search.folder / FIGURE}")
