@@ -381,7 +381,7 @@ class Search:
         t0 = time.time()
         with open(log, "a") as out:
             with self.lock:  # no trial starts once a SIGTERM has been passed on
-                if self.stopped.is_set() and self.signal is not None:
+                if self.signal is not None:  # (terminate() has set stopped too)
                     raise KeyboardInterrupt
                 done = subprocess.Popen(cmd, cwd=self.script.parent, env=env,
                                         stdout=out, stderr=subprocess.STDOUT)
