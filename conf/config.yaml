@@ -12,7 +12,9 @@ defaults:
   - reward: shaped           # shaped, homeo, biased, cartpole or food (SPEC 4)
   - agent: ppo
   - _self_
-  - experiment: paper        # the scale of the run: paper, cpu, fast, gpu, quick or tiny
+  - experiment: paper        # the scale of the run: paper, cpu, fast, fast_v1, gpu, quick or tiny
+  # an experiment's values for one reward, where it has them (per_reward/fast_shaped.yaml)
+  - optional per_reward: ${experiment}_${reward}
 
 hydra:
   run:

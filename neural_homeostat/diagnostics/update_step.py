@@ -13,8 +13,9 @@ thread and interleaved (project, plain, project, plain, ...), for each size:
 - ``plain``: the same arithmetic written in plain torch on the same networks: the Beta
   log-probability and entropy (the project's closed forms), the clipped surrogate, the
   clipped value loss, the entropy bonus and the KL penalty, the same diagnostics
-  (clip fraction, KL estimate, explained variance), the backward pass, norm clipping
-  and the optimiser's step.
+  (clip fraction, KL estimate, explained variance), the backward pass, the adaptive
+  learning rate where the overlay has it (``experiment=fast`` does), norm clipping and
+  the optimiser's step.
 
 The two alternate step by step (project, plain, project, ...), ``steps x repeats``
 steps each; each figure is the median step, in milliseconds of this thread's CPU time
@@ -108,6 +109,16 @@ def plain_step(learner, data, index, agent) -> dict[str, torch.Tensor]:
     loss = (-surrogate.mean() + float(agent.critic_coeff) * value_loss.mean()
             - float(agent.entropy_coeff) * entropy + float(agent.kl_coeff) * kl)
     loss.backward()
+    if str(agent.lr_schedule) == "adaptive":  # RSL-RL's rule, on the KL before the step
+        desired, factor = float(agent.desired_kl), float(agent.adaptive_lr_factor)
+        lr, kl_now = learner.optimizer.param_groups[0]["lr"], float(kl.detach())
+        if kl_now > 2 * desired:
+            lr /= factor
+        elif kl_now < desired / 2:
+            lr *= factor
+        lr = min(max(lr, float(agent.adaptive_lr_min)), float(agent.adaptive_lr_max))
+        for group in learner.optimizer.param_groups:
+            group["lr"] = lr
     with torch.no_grad():
         out = {"clip_fraction": ((ratio - 1).abs() > eps).float().mean(),
                "kl_estimate": kl.detach(),

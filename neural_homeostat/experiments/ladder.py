@@ -54,7 +54,8 @@ class LadderConfig:
     out: Optional[str] = None
     """Where ladder.csv, ladder_runs.csv and ladder.png go (default: ``runs``)."""
     reference: str = "a"
-    """The rung every run is compared with (issue 29: rung a, ``experiment=fast``)."""
+    """The rung every run is compared with (issue 29: rung a, ``experiment=fast_v1``,
+    ``experiment=fast`` until 2026-12-22)."""
 
 
 def _meals(metrics: pd.DataFrame) -> pd.Series:

@@ -20,7 +20,10 @@ def agent(compose_config):
     return compose_config("experiment=fast", experiment=None).agent
 
 
-def test_the_plain_step_moves_the_networks_as_the_projects_step_does(agent):
+@pytest.mark.parametrize("schedule", ["adaptive", "linear"])
+def test_the_plain_step_moves_the_networks_as_the_projects_step_does(agent, schedule):
+    agent = agent.copy()
+    agent.lr_schedule = schedule  # fast's is adaptive
     torch.manual_seed(0)
     ours = factories.make_learner(agent, 69, 8, torch.device("cpu"))
     theirs = copy.deepcopy(ours)
@@ -38,6 +41,10 @@ def test_the_plain_step_moves_the_networks_as_the_projects_step_does(agent):
     assert float(got["loss/grad_norm"]) == pytest.approx(float(want["grad_norm"]), rel=1e-4)
     assert float(got["loss/kl_estimate"]) == pytest.approx(float(want["kl_estimate"]),
                                                            rel=1e-3)
+    # the rate each took its step with: adapted alike (the synthetic batch's KL is
+    # outside the band), or left alone
+    assert ours.lr == pytest.approx(theirs.lr, rel=1e-12)
+    assert (ours.lr != float(agent.lr)) == (schedule == "adaptive")
 
 
 def test_a_plain_step_with_another_clip_moves_the_networks_otherwise(agent):

@@ -87,7 +87,38 @@ def test_conf_only_picks_options_and_states_the_experiments(conf_dir):
     top = yaml.safe_load((conf_dir / "config.yaml").read_text())
     assert set(top) == {"defaults", "hydra"}
     assert {p.name for p in conf_dir.iterdir()} == {"config.yaml", "experiment",
-                                                   "hydra"}
+                                                   "hydra", "per_reward"}
+
+
+def test_each_per_reward_file_names_an_experiment_and_a_reward(conf_dir):
+    experiments = {p.stem for p in (conf_dir / "experiment").glob("*.yaml")}
+    files = sorted((conf_dir / "per_reward").iterdir())
+    assert files
+    for path in files:
+        experiment, _, reward = path.stem.rpartition("_")
+        assert path.suffix == ".yaml" and experiment in experiments, path.name
+        assert reward in PAPER_REWARDS, path.name
+
+
+@pytest.mark.parametrize("reward, gamma", [("shaped", 0.99), ("homeo", 0.999),
+                                           ("biased", 0.999), ("cartpole", 0.999)])
+def test_the_fast_recipe_takes_its_horizon_from_the_reward(compose_config, reward,
+                                                           gamma):
+    a = compose_config(f"reward={reward}", experiment="fast").agent
+    assert a.gamma == gamma
+    assert (a.epochs, a.minibatch_size, a.lr_schedule, a.desired_kl) == (
+        10, 512, "adaptive", 0.01)
+
+
+def test_a_command_line_value_wins_over_the_per_reward_one(compose_config):
+    assert compose_config("reward=shaped", "agent.gamma=0.995",
+                          experiment="fast").agent.gamma == 0.995
+
+
+def test_the_first_fast_recipe_is_kept_as_it_was(compose_config):
+    a = compose_config("reward=shaped", experiment="fast_v1").agent
+    assert (a.epochs, a.minibatch_size, a.gamma, a.lr_schedule, a.lr_final) == (
+        4, 2048, 0.995, "linear", 3e-5)
 
 
 def test_each_goal_parameter_has_one_default_the_config_reads(compose_config):
@@ -129,7 +160,8 @@ def test_the_agent_option_states_spec_5(compose_config):
     assert (a.lr, a.lr_final, a.adam_eps, a.max_grad_norm) == (3e-4, 1e-5, 1e-5, 0.5)
 
 
-@pytest.mark.parametrize("experiment", ["paper", "quick", "tiny"])
+@pytest.mark.parametrize("experiment", ["paper", "cpu", "fast", "fast_v1", "gpu", "quick",
+                                        "tiny"])
 def test_every_experiment_passes_validation(compose_config, experiment):
     validate(compose_config(experiment=experiment))
 
