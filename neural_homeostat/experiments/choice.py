@@ -78,7 +78,7 @@ def describe(out: dict[str, Any]) -> str:
 def main(argv: Sequence[str]) -> dict[str, Any]:
     cfg = common.check_options(parse_args(ChoiceConfig, argv))
     common.single_thread()
-    out = answer(clamping(cfg))
+    out = answer(clamping(cfg, command="choice"))
     Path(cfg.out, CHOICE_FILE).write_text(json.dumps(out, indent=2) + "\n")
     print(describe(out))
     print(f"results: {cfg.out}")

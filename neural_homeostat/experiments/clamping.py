@@ -362,8 +362,10 @@ def run_thermal(agents: Sequence[Agent], cfg: ClampingConfig, out: Path
 
 
 # -------------------------------------------------------------------------- main
-def clamping(cfg: ClampingConfig) -> dict[str, Any]:
-    """Runs the protocol of ``cfg`` on its agents; writes and returns the results."""
+def clamping(cfg: ClampingConfig, command: str = "clamping") -> dict[str, Any]:
+    """Runs the protocol of ``cfg`` on its agents; writes and returns the results.
+    ``command``: the ``neural_homeostat.experiments`` module ``command.json`` names
+    (``choice`` runs these trials too)."""
     if cfg.protocol not in ("auto", "trp", "thermal"):
         raise ValueError(f"protocol must be auto, trp or thermal, got {cfg.protocol!r}")
     clock = common.Stopwatch()
@@ -373,7 +375,7 @@ def clamping(cfg: ClampingConfig) -> dict[str, Any]:
         raise AgentError(f"no clamping protocol for the {protocol!r} task")
     out = common.prepare_out(cfg.out)
     data = run_trp(agents, cfg, out) if protocol == "trp" else run_thermal(agents, cfg, out)
-    common.write_command(out, "clamping", cfg, clock.seconds, agents, protocol=protocol)
+    common.write_command(out, command, cfg, clock.seconds, agents, protocol=protocol)
     data["protocol"] = protocol
     return data
 

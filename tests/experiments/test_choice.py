@@ -21,6 +21,8 @@ def test_the_command_writes_and_prints_its_one_number(tiny_runs, tmp_path, comma
                    "progress=false") == 0
     out = json.loads((tmp_path / choice.CHOICE_FILE).read_text())
     printed = capsys.readouterr().out
+    record = json.loads((tmp_path / "command.json").read_text())
+    assert record["command"] == "python -m neural_homeostat.experiments.choice"
     if task == "trp":
         trials = results.load_trp_clamping(tmp_path)["trials"]
         assert out["trials"] == 6 * 2  # of the 9 cells, the 6 off the diagonal
