@@ -162,14 +162,36 @@ def cpu_model() -> str:
     return f"{name}, {os.cpu_count()} cores"
 
 
-def _base_num_envs(base: str, conf: Path) -> int:
+def _base_overlay(base: str, conf: Path) -> dict[str, Any]:
+    """The values of the experiment overlay ``base`` (``conf/experiment/<base>.yaml``)."""
     import yaml
 
     path = conf / "experiment" / f"{base}.yaml"
     if not path.is_file():
         raise UsageError(f"base={base}: no {path}")
-    data = yaml.safe_load(path.read_text()) or {}
-    return int(data.get("collector", {}).get("num_envs", 10))
+    return yaml.safe_load(path.read_text()) or {}
+
+
+SETUP = ("task", "frames", "base", "base_values")
+"""What a study's trials share, stored with it (Optuna's user attributes): a call that
+asks for another task, budget, base overlay or base values is refused."""
+
+
+def check_setup(stored: dict[str, Any], setup: dict[str, Any], folder: Path) -> None:
+    """Refuses (:class:`UsageError`) a call on a study with trials whose stored
+    :data:`SETUP` differs from this call's: its trials would not compare."""
+    for key in SETUP:
+        if key not in stored or stored[key] == setup[key]:
+            continue
+        if key == "base_values":
+            raise UsageError(
+                f"study={folder}: conf/experiment/{setup['base']}.yaml is not what it was "
+                f"when the study's trials ran (they share one base); carry the study on "
+                f"with a base= that holds those values, or start a new study= folder")
+        name = {"task": "env/reward"}.get(key, key)
+        raise UsageError(f"study={folder} was made with {name}={stored[key]}, this call "
+                         f"asks {name}={setup[key]}: its trials would not compare; use "
+                         f"the study's, or start a new study= folder")
 
 
 class TrialFailed(RuntimeError):
@@ -293,7 +315,8 @@ class Search:
         if not self.script.is_file():
             raise UsageError(f"train_script={cfg.train_script}: no such file (run the "
                              "search from the repository root)")
-        self.num_envs = _base_num_envs(cfg.base, self.script.parent / "conf")
+        overlay = _base_overlay(cfg.base, self.script.parent / "conf")
+        self.num_envs = int(overlay.get("collector", {}).get("num_envs", 10))
         try:
             self.seeds = [int(s) for s in str(cfg.seeds).split(",") if s.strip()]
         except ValueError:
@@ -318,6 +341,13 @@ class Search:
         try:
             storage = JournalStorage(JournalFileBackend(str(journal)))
             check_trials_kept(storage, self.folder)
+            # (read before create_study, which appends a record even to a study it loads)
+            setup = dict(zip(SETUP, (f"{cfg.env}/{cfg.reward}", cfg.frames, cfg.base,
+                                     overlay)))
+            stored = {st.study_name: st for st in storage.get_all_studies()}
+            if self.folder.name in stored and storage.get_all_trials(
+                    storage.get_study_id_from_name(self.folder.name), deepcopy=False):
+                check_setup(stored[self.folder.name].user_attrs, setup, self.folder)
             self.study = optuna.create_study(
                 study_name=self.folder.name, storage=storage, direction="maximize",
                 load_if_exists=True)
@@ -334,9 +364,8 @@ class Search:
         self.study.sampler = optuna.samplers.TPESampler(
             seed=cfg.sampler_seed + len(self.study.get_trials(deepcopy=False)),
             n_startup_trials=cfg.startup_trials)
-        self.study.set_user_attr("task", f"{cfg.env}/{cfg.reward}")
-        self.study.set_user_attr("frames", cfg.frames)
-        self.study.set_user_attr("base", cfg.base)
+        for key, value in setup.items():
+            self.study.set_user_attr(key, value)
         self.lock = threading.Lock()
         self.stopped = threading.Event()
         self.children: set[subprocess.Popen] = set()

@@ -86,6 +86,8 @@ def fake(tmp_path_factory) -> Path:
     (folder / "train.py").write_text(FAKE_TRAIN)
     (folder / "conf" / "experiment").mkdir(parents=True)
     (folder / "conf" / "experiment" / "tiny.yaml").write_text("collector:\n  num_envs: 1\n")
+    (folder / "conf" / "experiment" / "tiny_other.yaml").write_text(
+        "collector:\n  num_envs: 1\nagent:\n  epochs: 2\n")
     return folder / "train.py"
 
 
@@ -260,6 +262,38 @@ def test_a_second_call_on_a_study_refuses_in_one_line_naming_the_first(
         kill(child.pid)
         kill(orphan)
         child.join(60)
+
+
+@pytest.mark.parametrize("other, says", [
+    ("frames=2048", "was made with frames=1024, this call asks frames=2048"),
+    ("reward=shaped", "was made with env/reward=trp/homeo, this call asks "
+                      "env/reward=trp/shaped"),
+    ("base=tiny_other", "was made with base=tiny, this call asks base=tiny_other"),
+])
+def test_a_call_with_another_set_up_than_its_studys_is_refused_before_it_writes(
+        tmp_path, fake, capsys, other, says):
+    assert status(args(tmp_path, fake, "trials=1")) == 0
+    journal = tmp_path / "study" / search.JOURNAL
+    before = journal.read_bytes()
+    assert status(args(tmp_path, fake, "trials=2", other)) == 2
+    assert says in one_error(capsys)
+    assert journal.read_bytes() == before
+    assert status(args(tmp_path, fake, "trials=2")) == 0  # its own set-up carries on
+    assert len(trials(tmp_path)) == 2
+
+
+def test_a_study_whose_base_overlay_changed_is_refused(tmp_path, capsys):
+    folder = tmp_path / "fake"
+    (folder / "conf" / "experiment").mkdir(parents=True)
+    (folder / "train.py").write_text(FAKE_TRAIN)
+    overlay = folder / "conf" / "experiment" / "tiny.yaml"
+    overlay.write_text("collector:\n  num_envs: 1\n")
+    script = folder / "train.py"
+    assert status(args(tmp_path, script, "trials=1")) == 0
+    overlay.write_text("collector:\n  num_envs: 1\nagent:\n  epochs: 10\n")
+    assert status(args(tmp_path, script, "trials=2")) == 2
+    assert "conf/experiment/tiny.yaml is not what it was" in one_error(capsys)
+    assert len(trials(tmp_path)) == 1
 
 
 def test_a_call_holds_its_studys_lock_while_it_runs_and_leaves_none(tmp_path, fake,
