@@ -66,6 +66,7 @@ UPDATE_KEYS = (
     "update/steps",                   # gradient steps taken (agent.target_kl may stop early)
     "update/epochs",                  # epochs begun
     "update/lr_end",                  # learning rate after the update (adaptive: its latest)
+    "update/lr_peak",                 # the largest rate a step of the update took
 )
 """Logged after every iteration: the health of the whole update
 (:func:`~neural_homeostat.training.update.update_health`), measured once after it."""

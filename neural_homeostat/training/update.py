@@ -207,8 +207,9 @@ def ppo_update(batch: TensorDictBase, learner: Learner,
     the ``loss/`` metrics averaged over every minibatch of the iteration (a stopped
     minibatch's included: its losses were measured), and the ``update/`` metrics:
     :func:`update_health`, the gradient steps taken (``update/steps``), the epochs
-    begun (``update/epochs``) and the learning rate after the update
-    (``update/lr_end``).
+    begun (``update/epochs``), the learning rate after the update (``update/lr_end``)
+    and the largest rate a step of it took (``update/lr_peak``: with the adaptive
+    rate, the top of the ramp that ``lr_end`` cannot show).
     """
     if learner.reward_scaler is not None:
         learner.reward_scaler.scale_(batch.get(("next", "reward")),
@@ -223,6 +224,7 @@ def ppo_update(batch: TensorDictBase, learner: Learner,
     counts: dict[str, int] = collections.defaultdict(int)
     steps = epochs = 0
     stopped = False
+    lr_peak = 0.0
     for _ in range(int(agent.epochs)):
         epochs += 1
         for index in torch.randperm(n, device=flat.device).split(size):
@@ -236,12 +238,14 @@ def ppo_update(batch: TensorDictBase, learner: Learner,
             steps += not stopped
             if stopped:
                 break
+            lr_peak = max(lr_peak, learner.lr)  # the rate this step took
         if stopped:
             break
     out = {k: (sums[k] / counts[k] if counts[k] else math.nan) for k in LOSS_KEYS}
     out.update(update_health(flat, learner, agent))
     out.update({"update/steps": float(steps), "update/epochs": float(epochs),
-                "update/lr_end": learner.lr})
+                "update/lr_end": learner.lr,
+                "update/lr_peak": lr_peak if steps else learner.lr})
     return out
 
 

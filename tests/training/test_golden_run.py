@@ -91,7 +91,7 @@ EXACT_ACROSS_MACHINES = (
 
 ADDED_SINCE = ("update/kl", "update/clip_fraction", "update/explained_variance",
                "update/concentration", "update/action_std", "update/steps",
-               "update/epochs", "update/lr_end")
+               "update/epochs", "update/lr_end", "update/lr_peak")
 """Columns logged since the stored files were recorded (the update's health, issue 29):
 measured after the update, so they change none of the stored columns."""
 

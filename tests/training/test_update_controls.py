@@ -131,6 +131,20 @@ def test_an_adaptive_update_moves_the_optimisers_rate_and_a_linear_one_does_not(
     assert learner.optimizer.state_dict()["param_groups"][0]["lr"] == learner.lr
 
 
+def test_lr_peak_is_the_top_of_the_adaptive_ramp_and_the_rate_of_a_fixed_one(agent):
+    learner = make_learner(agent)
+    out = ppo_update(collected(learner), learner, agent)
+    assert out["update/lr_peak"] == out["update/lr_end"] == agent.lr
+    # From the floor, a KL far below the desired one raises the rate every step.
+    a = with_(agent, lr_schedule="adaptive", desired_kl=1.0, adaptive_lr_min=1e-5,
+              adaptive_lr_max=1e-2, adaptive_lr_factor=1.5)
+    learner = make_learner(a)
+    learner.set_lr(1e-5)
+    out = ppo_update(collected(learner), learner, a)
+    assert out["update/lr_peak"] == learner.lr == pytest.approx(
+        min(1e-5 * 1.5 ** out["update/steps"], 1e-2))
+
+
 def test_adamw_decays_the_weights_it_was_asked_to(agent):
     learner = make_learner(with_(agent, optimizer="adamw", weight_decay=1e-2))
     assert isinstance(learner.optimizer, torch.optim.AdamW)
