@@ -143,6 +143,13 @@ def test_lr_peak_is_the_top_of_the_adaptive_ramp_and_the_rate_of_a_fixed_one(age
     out = ppo_update(collected(learner), learner, a)
     assert out["update/lr_peak"] == learner.lr == pytest.approx(
         min(1e-5 * 1.5 ** out["update/steps"], 1e-2))
+    # A tiny desired KL: the first step (KL 0) raises the rate, every later one (the
+    # policy has moved) lowers it, so the peak is the first step's and the end below.
+    a = with_(a, desired_kl=1e-12)
+    learner = make_learner(a)
+    out = ppo_update(collected(learner), learner, a)
+    assert out["update/lr_peak"] == pytest.approx(a.lr * 1.5)
+    assert out["update/lr_end"] < out["update/lr_peak"]
 
 
 def test_adamw_decays_the_weights_it_was_asked_to(agent):
