@@ -110,13 +110,8 @@ def plain_step(learner, data, index, agent) -> dict[str, torch.Tensor]:
             - float(agent.entropy_coeff) * entropy + float(agent.kl_coeff) * kl)
     loss.backward()
     if str(agent.lr_schedule) == "adaptive":  # RSL-RL's rule, on the KL before the step
-        desired, factor = float(agent.desired_kl), float(agent.adaptive_lr_factor)
-        lr, kl_now = learner.optimizer.param_groups[0]["lr"], float(kl.detach())
-        if kl_now > 2 * desired:
-            lr /= factor
-        elif kl_now < desired / 2:
-            lr *= factor
-        lr = min(max(lr, float(agent.adaptive_lr_min)), float(agent.adaptive_lr_max))
+        from neural_homeostat.training.update import adapted_lr  # floats, no tensordict
+        lr = adapted_lr(learner.optimizer.param_groups[0]["lr"], float(kl.detach()), agent)
         for group in learner.optimizer.param_groups:
             group["lr"] = lr
     with torch.no_grad():
