@@ -20,6 +20,9 @@ a non-default climate is appended, e.g. ``thermal-sunny``):
   iteration per reward: a thin line per seed, a thick mean over seeds, and the random
   policy's mean length as a dashed line (the paper's Fig. 3 and 5, top);
 - ``<task>_frames.png``: the same against frames (environment steps);
+- ``<task>_hours.png``: the same against training hours (each iteration's collection
+  and update seconds from ``metrics.csv``, summed; the test runs left out), so that
+  recipes of different cost compare at the same wall time;
 
 and into ``table`` (default ``<results>``) the results table (:mod:`.analysis.table`):
 ``table.md`` (for the README), ``table.csv`` (the same rows at full precision) and
@@ -42,9 +45,11 @@ import pandas as pd
 from neural_homeostat.cli import parse_args, run_main
 from neural_homeostat.experiments import common
 from neural_homeostat.experiments.analysis import plots, results, table
-from neural_homeostat.runs.read import FRAMES, Run, curves, read_runs
+from neural_homeostat.runs.read import FRAMES, HOURS, Run, curves, read_runs
 
 FIGURES_FOLDER = "figures"
+FIGURE_NAMES = {"iteration": "iterations", FRAMES: "frames", HOURS: "hours"}
+"""The figure of each x axis: ``<task>_<name>.png``."""
 
 
 @dataclasses.dataclass
@@ -112,11 +117,11 @@ def _draw(runs: Sequence[Run], random_episodes: pd.DataFrame | None,
         data = curves(of_task, group_by_task=False)
         rewards = ", ".join(sorted({r.reward for r in of_task}))
         title = f"{task}: {len(of_task)} run{'s' if len(of_task) > 1 else ''} ({rewards})"
-        axes = ["iteration"] + (["frames"] if data[FRAMES].notna().any() else [])
+        axes = ["iteration"] + [x for x in (FRAMES, HOURS) if data[x].notna().any()]
         for x in axes:
             figure = plots.training_figure(data, x=x, reference=reference.mean,
                                            title=title)
-            name = "iterations" if x == "iteration" else "frames"
+            name = FIGURE_NAMES[x]
             paths.append(plots.save(figure, out / f"{task}_{name}.png"))
     return paths
 

@@ -36,7 +36,7 @@ import pandas as pd
 
 from neural_homeostat.cli import UsageError, parse_args, run_main
 from neural_homeostat.runs.layout import SUMMARY_FILE
-from neural_homeostat.runs.read import find_run_dirs, read_metrics
+from neural_homeostat.runs.read import find_run_dirs, read_metrics, training_hours
 
 NAME = re.compile(r"^(?P<rung>[a-z0-9]+)_(?P<task>[a-z0-9]+)_(?P<reward>[a-z]+)_s(?P<seed>\d+)$")
 """A rung run's folder name."""
@@ -130,7 +130,7 @@ def read_ladder(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
         metrics = read_metrics(path / "metrics.csv")
         if metrics.empty:
             continue
-        hours = (metrics["train/time_collect_s"] + metrics["train/time_update_s"]).cumsum() / 3600
+        hours = training_hours(metrics)
         tested = metrics["eval/length_mean"].notna()
         meals = _meals(metrics)
         name = dict(match.groupdict(), run=path.name)

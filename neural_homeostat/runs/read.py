@@ -31,10 +31,15 @@ FRAMES = "frames"
 LENGTH_COLUMNS = {"eval": "eval/length_mean", "train": "train/episode_length_mean"}
 """Average episode length of the test runs and of the training episodes, per iteration."""
 DEATHS = "train/deaths_cumulative"
+TIME_COLUMNS = ("train/time_collect_s", "train/time_update_s")
+"""Columns of ``metrics.csv``: an iteration's seconds of collection and of update."""
+HOURS = "hours"
+"""Column of :func:`curves`: training hours so far (collection + update; the test runs
+left out: they measure the policy, they do not train it)."""
 NO_CLIMATE = "-"
 """The climate of a task that has none (TRP)."""
 CURVE_COLUMNS = ("run", "group", "task", "reward", "seed", "iteration", "frames",
-                 "eval_length", "train_length", "deaths_cumulative")
+                 HOURS, "eval_length", "train_length", "deaths_cumulative")
 """Columns of :func:`curves`."""
 
 
@@ -189,9 +194,20 @@ def _column(frame: pd.DataFrame, column: str) -> Any:
     return frame[column] if column in frame.columns else np.nan
 
 
+def training_hours(metrics: pd.DataFrame) -> Any:
+    """Per iteration of ``metrics``, the training hours so far: the cumulative sum of
+    :data:`TIME_COLUMNS` over 3,600 (NaN at an iteration that logged neither, and
+    everywhere when the run logged no times)."""
+    if not all(c in metrics.columns for c in TIME_COLUMNS):
+        return np.nan
+    seconds = metrics[list(TIME_COLUMNS)].astype(float).sum(axis=1, min_count=1)
+    return seconds.cumsum() / 3600.0
+
+
 def curves(runs: Sequence[Run], group_by_task: bool | None = None) -> pd.DataFrame:
-    """Per run and logged iteration: frames, average test- and training-episode length
-    and cumulative deaths (NaN where not logged), one row each.
+    """Per run and logged iteration: frames, training hours (:func:`training_hours`),
+    average test- and training-episode length and cumulative deaths (NaN where not
+    logged), one row each.
 
     ``group`` is the reward, or ``task/reward`` when the runs cover several tasks
     (``group_by_task=None``) or when asked (``True``).
@@ -206,6 +222,7 @@ def curves(runs: Sequence[Run], group_by_task: bool | None = None) -> pd.DataFra
             "group": f"{r.task_label}/{r.reward}" if group_by_task else r.reward,
             "task": r.task_label, "reward": r.reward, "seed": r.seed,
             "iteration": m["iteration"].astype(int), "frames": _column(m, FRAMES),
+            HOURS: training_hours(m),
             "eval_length": _column(m, LENGTH_COLUMNS["eval"]),
             "train_length": _column(m, LENGTH_COLUMNS["train"]),
             "deaths_cumulative": _column(m, DEATHS)}))
@@ -214,6 +231,6 @@ def curves(runs: Sequence[Run], group_by_task: bool | None = None) -> pd.DataFra
     return pd.concat(parts, ignore_index=True)[list(CURVE_COLUMNS)]
 
 
-__all__ = ["CONFIGS", "CURVE_COLUMNS", "DEATHS", "FRAMES", "LENGTH_COLUMNS", "METRICS_FILE",
-           "NO_CLIMATE", "Run", "SUMMARY_FILE", "curves", "find_run_dirs", "read_metrics",
-           "read_run", "read_runs"]
+__all__ = ["CONFIGS", "CURVE_COLUMNS", "DEATHS", "FRAMES", "HOURS", "LENGTH_COLUMNS",
+           "METRICS_FILE", "NO_CLIMATE", "Run", "SUMMARY_FILE", "TIME_COLUMNS", "curves",
+           "find_run_dirs", "read_metrics", "read_run", "read_runs", "training_hours"]

@@ -44,6 +44,8 @@ def _write_run(root: Path, name: str, task: str, reward: str, seed: int,
         row.update({"iteration": i, "frames": i * FRAMES_PER_ITERATION,
                     "train/episode_length_mean": length,
                     "train/deaths_cumulative": dead})
+        if task == "trp":  # thermal runs log no times here: they get no hours figure
+            row.update({"train/time_collect_s": 1800.0, "train/time_update_s": 900.0})
         if i in evals:
             mean, low, high = evals[i]
             row.update({"eval/length_mean": mean, "eval/length_min": low,
@@ -214,11 +216,12 @@ def test_each_run_carries_its_manifest_entry(made, tmp_path):
     assert [s["run"] for s in done["skipped"]] == [str(root / "trp_cartpole_0")]
 
 
-def test_every_task_gets_its_figures_against_iterations_and_frames(made, assert_png):
+def test_every_task_gets_its_figures_against_iterations_frames_and_hours(made,
+                                                                       assert_png):
     root, done = made
     names = sorted(p.name for p in done["figures"])
     assert names == ["thermal_frames.png", "thermal_iterations.png", "trp_frames.png",
-                     "trp_iterations.png"]
+                     "trp_hours.png", "trp_iterations.png"]
     for path in done["figures"]:
         assert path.parent == root / "figures"
         assert_png(path)
@@ -322,3 +325,21 @@ def test_redrawing_unchanged_results_leaves_every_file_as_it_was(tmp_path):
     before = _files(root)
     figures.figures(figures.FiguresConfig(results=str(root)))
     assert _files(root) == before  # command.json too, whose wall time would differ
+
+
+def test_the_mean_curve_against_hours_never_runs_backwards():
+    # Two runs of one reward at different speeds; the faster one logged no training
+    # episode at iteration 2. The mean line's x there is still the mean of both runs.
+    from matplotlib.figure import Figure
+
+    from neural_homeostat.experiments.analysis.plots import curve_panel
+
+    data = pd.DataFrame({
+        "run": ["a"] * 3 + ["b"] * 3, "group": "shaped", "iteration": [1, 2, 3] * 2,
+        "hours": [1.0, 2.0, 3.0, 3.0, 6.0, 9.0],
+        "train_length": [10.0, math.nan, 30.0, 20.0, 40.0, 60.0]})
+    ax = Figure().subplots()
+    curve_panel(ax, data, "train_length", x="hours")
+    mean = [line for line in ax.get_lines() if line.get_label().startswith("shaped")][0]
+    assert list(mean.get_xdata()) == [2.0, 4.0, 6.0]
+    assert list(mean.get_ydata()) == [15.0, 40.0, 45.0]

@@ -111,7 +111,8 @@ def eval_figure(data: Mapping[str, Any]) -> Figure:
 
 
 # ------------------------------------------------------------------------ sweep
-X_LABELS = {"iteration": "PPO iteration", "frames": "frames (environment steps)"}
+X_LABELS = {"iteration": "PPO iteration", "frames": "frames (environment steps)",
+            "hours": "training hours (collection + update, test runs left out)"}
 """Axis label of each x column of the training curves."""
 
 
@@ -150,8 +151,8 @@ def curve_panel(ax, curves: pd.DataFrame, column: str, x: str = "iteration") -> 
 
     Each group has its colour, line style and marker (:data:`REWARD_STYLES`), so that
     curves lying on top of each other stay distinguishable. ``curves`` is
-    :func:`neural_homeostat.runs.read.curves`' table; ``x`` is ``iteration``
-    or ``frames`` (the mean curve sits at the runs' mean frames).
+    :func:`neural_homeostat.runs.read.curves`' table; ``x`` is ``iteration``,
+    ``frames`` or ``hours`` (the mean curve sits at the runs' mean frames or hours).
     """
     groups = sorted(curves["group"].astype(str).unique())
     colours = _group_colours(groups)
@@ -164,8 +165,12 @@ def curve_panel(ax, curves: pd.DataFrame, column: str, x: str = "iteration") -> 
             rr = r[[x, column]].dropna()
             ax.plot(rr[x], rr[column], color=colour, lw=0.8, alpha=0.35, ls=dashes,
                     **_marker(len(rr)))
-        valid = g.dropna(subset=[x, column])
-        mean = valid.assign(_x=valid[x]).groupby("iteration")[["_x", column]].mean()
+        # The mean curve's x at an iteration is the mean over every run that reached it,
+        # also those that logged no value of ``column`` there: hours differ per run, and
+        # a mean over a changing subset of runs would run backwards.
+        at = g.assign(_x=g[x]).dropna(subset=["_x"]).groupby("iteration")["_x"].mean()
+        values = g.dropna(subset=[x, column]).groupby("iteration")[column].mean()
+        mean = values.to_frame().join(at, how="inner")
         n_runs = g["run"].nunique()
         markers = _mean_markers(len(mean), index, len(groups))
         ax.plot(mean["_x"], mean[column], color=colour, lw=2.0, ls=dashes,
@@ -213,7 +218,8 @@ def training_figure(curves: pd.DataFrame, x: str = "iteration",
                     reference: float | None = None, title: str = "",
                     panels: Sequence[CurvePanel] = RESULTS_PANELS,
                     size: tuple[float, float] = RESULTS_SIZE) -> Figure:
-    """Fig. 3 / 5 top: training curves against ``x`` (``iteration`` or ``frames``),
+    """Fig. 3 / 5 top: training curves against ``x`` (``iteration``, ``frames`` or
+    ``hours``),
     one :func:`curve_panel` per entry of ``panels``, a group (reward) per line.
 
     The one drawer of training curves: the ``figures`` command draws the results'
