@@ -6,7 +6,8 @@ from the committed run files.
 
 ``results`` is a folder of training runs, each a folder holding the ``config.yaml``,
 ``metrics.csv`` and (once finished) ``summary.json`` that ``train.py`` wrote into its
-run directory, plus ``manifest.csv`` (per run: folder, command, commit, machine, wall
+run directory (a folder below ``results`` with a ``manifest.csv`` of its own, such as
+``results/campaign``, is another set of results: left out, drawn by naming it), plus ``manifest.csv`` (per run: folder, command, commit, machine, wall
 time; :data:`~neural_homeostat.experiments.analysis.results.MANIFEST_COLUMNS`) and
 ``random_policy.csv`` (the random policy's episodes, written by
 ``experiments.random_policy out=...``). Both are optional: without the manifest the
@@ -76,6 +77,13 @@ def _check_writable(path: Path, what: str) -> None:
         existing = existing.parent
     if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
         raise ValueError(f"cannot write {what} into {path}")
+
+
+def _nested_results(run: Path, root: Path) -> bool:
+    """Whether ``run`` lies in a results folder of its own below ``root``: a folder
+    with its own ``manifest.csv`` (e.g. ``results/campaign``), drawn by naming it."""
+    return any((folder / results.MANIFEST_FILE).is_file()
+               for folder in run.parents if folder != root and root in folder.parents)
 
 
 def _manifest_warnings(manifest: pd.DataFrame | None, folders: Sequence[str],
@@ -157,6 +165,8 @@ def figures(cfg: FiguresConfig) -> dict[str, Any]:
     random_episodes = (results.load_random_policy(random_path) if random_path.is_file()
                        else None)
     runs, skipped = read_runs(root)
+    runs = [r for r in runs if not _nested_results(r.path, root)]
+    skipped = [s for s in skipped if not _nested_results(Path(s["run"]), root)]
     if not runs:
         reasons = "; ".join(f"{s['run']}: {s['reason']}" for s in skipped)
         raise ValueError(f"no usable run in {root}"

@@ -286,37 +286,66 @@ def test_bad_input_exits_2_with_one_error_line_and_writes_nothing(tmp_path, comm
     assert _files(tmp_path) == before
 
 
-def _committed_runs() -> int:
-    if not REPO_RESULTS.is_dir():
+COMMITTED = {"results": (REPO_RESULTS, None),
+             "results/campaign": (REPO_RESULTS / "campaign",
+                                  REPO_RESULTS / results.RANDOM_POLICY_FILE)}
+"""The committed sets of results: the paper's learner at CPU scale, and issue 30's
+campaign (its own folder and manifest; the random policy's episodes are results/'s)."""
+
+
+def _committed_runs(folder: Path) -> int:
+    if not folder.is_dir():
         return 0
     from neural_homeostat.runs.read import read_runs
-    return len(read_runs(REPO_RESULTS)[0])
+    return len(read_runs(folder)[0])
 
 
-@pytest.mark.skipif(_committed_runs() == 0,
-                    reason="the repository's results/ holds no training run yet")
-def test_the_committed_results_redraw(tmp_path, assert_png):
+@pytest.mark.parametrize("name", sorted(COMMITTED))
+def test_the_committed_results_redraw(name, tmp_path, assert_png):
+    folder, random_policy = COMMITTED[name]
+    if _committed_runs(folder) == 0:
+        pytest.skip(f"the repository's {name}/ holds no training run yet")
     done = figures.figures(figures.FiguresConfig(
-        results=str(REPO_RESULTS), out=str(tmp_path), table=str(tmp_path)))
+        results=str(folder), out=str(tmp_path), table=str(tmp_path),
+        random_policy=str(random_policy) if random_policy else None))
     assert done["figures"] and len(done["table"])
     for path in done["figures"]:
         assert_png(path)
-    committed = REPO_RESULTS / results.TABLE_MD
+    committed = folder / results.TABLE_MD
     if committed.is_file():
+        extra = f" random_policy={random_policy.relative_to(REPO_RESULTS.parent)}" \
+            if random_policy else ""
         assert (tmp_path / results.TABLE_MD).read_text() == committed.read_text(), (
-            "results/table.md is not what the committed runs give; rerun "
-            "`python -m neural_homeostat.experiments.figures results=results`")
+            f"{name}/table.md is not what the committed runs give; rerun "
+            f"`python -m neural_homeostat.experiments.figures results={name}{extra}`")
 
 
-def test_readme_shows_the_committed_table_row_for_row():
-    committed = REPO_RESULTS / results.TABLE_MD
+@pytest.mark.parametrize("name", sorted(COMMITTED))
+def test_readme_shows_the_committed_table_row_for_row(name):
+    committed = COMMITTED[name][0] / results.TABLE_MD
     if not committed.is_file():
-        pytest.skip("no committed results table")
+        pytest.skip(f"no committed {name} table")
     rows = [line for line in committed.read_text().splitlines() if line.startswith("|")]
     readme = (REPO_RESULTS.parent / "README.md").read_text().splitlines()
-    start = readme.index(rows[0])  # ValueError: README's Results table has another header
+    start = readme.index(rows[2]) - 2  # ValueError: README lacks the table's first row
     assert readme[start:start + len(rows)] == rows, (
-        "README's Results table differs from results/table.md; paste the new table")
+        f"README's table of {name} differs from {name}/table.md; paste the new table")
+
+
+def test_a_results_folder_of_its_own_inside_results_is_left_out_until_named(tmp_path):
+    root = _make_results(tmp_path / "results")
+    inner = root / "campaign"
+    _write_run(inner, "trp_biased_0", "trp", "biased", 0, [100, 200, 300, 400],
+               [1, 2, 3, 4], {4: (500, 400, 600)}, [400, 500, 600])
+    pd.DataFrame({"run": ["trp_biased_0"], "command": ["python train.py"],
+                  "commit": ["abc1234"], "machine": ["2 vCPU"], "wall_time_s": [9]}
+                 ).to_csv(inner / "manifest.csv", index=False)
+    outer = figures.figures(figures.FiguresConfig(results=str(root)))
+    assert "biased" not in set(outer["table"]["reward"]) and outer["warnings"] == []
+    named = figures.figures(figures.FiguresConfig(
+        results=str(inner), random_policy=str(root / "random_policy.csv")))
+    assert list(named["table"]["reward"]) == ["biased"]
+    assert named["table"]["random_episodes"].iloc[0] == 3
 
 
 def test_redrawing_unchanged_results_leaves_every_file_as_it_was(tmp_path):

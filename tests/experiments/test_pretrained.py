@@ -40,7 +40,7 @@ def test_each_pretrained_agent_loads_with_its_provenance_or_says_it_is_missing(t
 
 def test_the_pretrained_trp_agent_forages():
     # A random policy eats about one ball per 3,000 steps; the pretrained shaped agent
-    # eats several in that time (its run's test episodes: about 14 balls in 9,600 steps).
+    # eats several in that time (its run's test episodes: 98 balls in 36,939 steps).
     agent = pretrained.load("trp")
     env = neural_homeostat.load("trp", seed=0)
     act = agent.composer_policy(seed=0)
