@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import neural_homeostat
@@ -51,3 +52,15 @@ def test_the_pretrained_trp_agent_forages():
         if ts.last():
             break
     assert eaten >= 3
+
+
+def test_the_pretrained_thermal_agent_moves_less_when_it_feels_hot(tmp_path):
+    # Fig. 5 b, c: the temperature it sees held at +0.2 (hot) and -0.2 (cold). Its
+    # run's protocol (10 runs of 4,000 steps) measured 0.32 x; a short one suffices.
+    from neural_homeostat.experiments import clamping
+
+    clamping.clamping(clamping.ClampingConfig(
+        run=str(pretrained.path("thermal")), runs=3, steps=300, out=str(tmp_path),
+        progress=False))
+    summary = pd.read_csv(tmp_path / "thermal_clamping.csv").set_index("clamp")
+    assert summary.loc[0.2, "motor_rms_mean"] <= 0.8 * summary.loc[-0.2, "motor_rms_mean"]
