@@ -7,7 +7,8 @@ from the committed run files.
 ``results`` is a folder of training runs, each a folder holding the ``config.yaml``,
 ``metrics.csv`` and (once finished) ``summary.json`` that ``train.py`` wrote into its
 run directory (a folder below ``results`` with a ``manifest.csv`` of its own, such as
-``results/campaign``, is another set of results: left out, drawn by naming it), plus ``manifest.csv`` (per run: folder, command, commit, machine, wall
+``results/campaign``, is another set of results: left out, drawn by naming it), plus
+``manifest.csv`` (per run: folder, command, commit, machine, wall
 time; :data:`~neural_homeostat.experiments.analysis.results.MANIFEST_COLUMNS`) and
 ``random_policy.csv`` (the random policy's episodes, written by
 ``experiments.random_policy out=...``). Both are optional: without the manifest the

@@ -194,12 +194,12 @@ def _column(frame: pd.DataFrame, column: str) -> Any:
     return frame[column] if column in frame.columns else np.nan
 
 
-def training_hours(metrics: pd.DataFrame) -> Any:
+def training_hours(metrics: pd.DataFrame) -> pd.Series:
     """Per iteration of ``metrics``, the training hours so far: the cumulative sum of
     :data:`TIME_COLUMNS` over 3,600 (NaN at an iteration that logged neither, and
     everywhere when the run logged no times)."""
     if not all(c in metrics.columns for c in TIME_COLUMNS):
-        return np.nan
+        return pd.Series(np.nan, index=metrics.index)
     seconds = metrics[list(TIME_COLUMNS)].astype(float).sum(axis=1, min_count=1)
     return seconds.cumsum() / 3600.0
 

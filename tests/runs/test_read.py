@@ -30,7 +30,7 @@ def test_training_hours_sum_collection_and_update_and_skip_unlogged_iterations()
 
 
 def test_a_run_that_logged_no_times_has_no_training_hours():
-    assert math.isnan(training_hours(pd.DataFrame({"iteration": [1, 2]})))
+    assert training_hours(pd.DataFrame({"iteration": [1, 2]})).isna().tolist() == [True] * 2
     unlogged = pd.DataFrame({"train/time_collect_s": [math.nan] * 2,
                              "train/time_update_s": [math.nan] * 2})
     assert training_hours(unlogged).isna().all()

@@ -219,8 +219,8 @@ def training_figure(curves: pd.DataFrame, x: str = "iteration",
                     panels: Sequence[CurvePanel] = RESULTS_PANELS,
                     size: tuple[float, float] = RESULTS_SIZE) -> Figure:
     """Fig. 3 / 5 top: training curves against ``x`` (``iteration``, ``frames`` or
-    ``hours``),
-    one :func:`curve_panel` per entry of ``panels``, a group (reward) per line.
+    ``hours``), one :func:`curve_panel` per entry of ``panels``, a group (reward) per
+    line.
 
     The one drawer of training curves: the ``figures`` command draws the results'
     three panels (:data:`RESULTS_PANELS`) per task, the sweep report two
