@@ -105,7 +105,9 @@ def minibatch_step(data: TensorDictBase, index: torch.Tensor, learner: Learner,
     With ``agent.target_kl`` set and the minibatch's KL estimate (measured before the
     step) above ``1.5 * target_kl``, no step is taken and ``"stopped"`` is 1 in the
     result. With ``agent.lr_schedule=adaptive`` the learning rate is adapted to that
-    KL before the step (see the module).
+    KL before the step (see the module), and before such a stop as well: the KL that
+    stops the update lowers the rate the next update starts from (else the rate stays
+    where the last step left it, at its ceiling in ladder rung n).
 
     Returns the minibatch's ``loss/`` metrics (:data:`LOSS_KEYS` the loss produced) as
     detached scalar tensors, and ``"stopped"``.
@@ -133,13 +135,13 @@ def minibatch_step(data: TensorDictBase, index: torch.Tensor, learner: Learner,
     metrics["loss/total"] = total
     if opts.target_kl is not None or opts.adaptive:
         kl = float(metrics["loss/kl_estimate"])  # one host read, only with a control on
+        if opts.adaptive:  # before a stop too: else a stopped update keeps a high rate
+            learner.set_lr(adapted_lr(learner.lr, kl, opts))
         if opts.target_kl is not None and kl > TARGET_KL_MARGIN * opts.target_kl:
             learner.optimizer.zero_grad(set_to_none=True)
             metrics["loss/grad_norm"] = torch.tensor(math.nan)
             metrics["stopped"] = torch.tensor(1.0)
             return metrics
-        if opts.adaptive:
-            learner.set_lr(adapted_lr(learner.lr, kl, opts))
     metrics["loss/grad_norm"] = torch.nn.utils.clip_grad_norm_(learner.params,
                                                                opts.max_grad_norm)
     learner.optimizer.step()

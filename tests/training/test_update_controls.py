@@ -107,6 +107,19 @@ def test_a_target_kl_stops_the_epochs_at_the_first_minibatch_past_1_5_times_it(a
     assert out["update/steps"] == 1 and out["update/epochs"] == 1
 
 
+def test_the_kl_that_stops_an_adaptive_update_lowers_its_rate_too(agent):
+    # First minibatch: KL 0, the rate rises x1.5 and steps; the second is past the
+    # target and stops the update, and its KL (past twice the desired) divides the
+    # rate again, so the next update does not start from the raised rate.
+    learner = make_learner(agent)
+    a = with_(agent, lr_schedule="adaptive", target_kl=1e-9, desired_kl=1e-9,
+              adaptive_lr_factor=1.5)
+    out = ppo_update(collected(learner), learner, a)
+    assert out["update/steps"] == 1
+    assert out["update/lr_peak"] == pytest.approx(1.5 * agent.lr)
+    assert learner.lr == pytest.approx(agent.lr) and out["update/lr_end"] == learner.lr
+
+
 def test_without_a_target_kl_every_minibatch_of_every_epoch_steps(agent):
     learner = make_learner(agent)
     out = ppo_update(collected(learner), learner, with_(agent, target_kl=None))
