@@ -73,6 +73,14 @@ class LRSchedule(_Choice):
     """From ``lr`` at the first iteration to ``lr_final`` at the last (the paper)."""
     adaptive = "adaptive"
     """Steered toward ``desired_kl`` before every gradient step (RSL-RL, Brax)."""
+    adaptive_update = "adaptive_update"
+    """Steered toward ``desired_kl`` once per update, on the KL of the whole update: the
+    rate is constant within an update and carried over to the next (ladder rung o)."""
+
+
+ADAPTIVE_SCHEDULES = frozenset({LRSchedule.adaptive.value,
+                                LRSchedule.adaptive_update.value})
+"""The schedules whose rate the update steers and the optimiser keeps across iterations."""
 
 
 EnvBackend = _Choice("EnvBackend", {name: name for name in BACKENDS})
@@ -189,16 +197,18 @@ class PPOConfig:
     lr_final: float = 1.0e-5
     """Learning rate at the last iteration with ``lr_schedule=linear``."""
     lr_schedule: LRSchedule = LRSchedule.linear
-    """linear (``lr`` -> ``lr_final``) or adaptive (toward ``desired_kl``, from ``lr``)."""
+    """linear (``lr`` -> ``lr_final``), adaptive (toward ``desired_kl`` before every
+    step, from ``lr``) or adaptive_update (toward it once per update, from ``lr``)."""
     desired_kl: float = 0.01
-    """With ``lr_schedule=adaptive``: the KL estimate per minibatch steered to; the rate
-    falls when the KL is above twice this and rises when it is below half."""
+    """With an adaptive ``lr_schedule``: the KL estimate steered to (per minibatch with
+    adaptive, of the whole update with adaptive_update); the rate falls when the KL is
+    above twice this and rises when it is below half."""
     adaptive_lr_factor: float = 1.5
-    """With ``lr_schedule=adaptive``: the factor of one change of the rate."""
+    """With an adaptive ``lr_schedule``: the factor of one change of the rate."""
     adaptive_lr_min: float = 1.0e-5
-    """With ``lr_schedule=adaptive``: the lowest rate."""
+    """With an adaptive ``lr_schedule``: the lowest rate."""
     adaptive_lr_max: float = 1.0e-2
-    """With ``lr_schedule=adaptive``: the highest rate."""
+    """With an adaptive ``lr_schedule``: the highest rate."""
     target_kl: Optional[float] = None
     """Early stop (SB3): an iteration's epochs end at the first minibatch whose KL
     estimate, measured before its step, exceeds 1.5 x this (that step is not taken);
@@ -508,11 +518,12 @@ def validate(cfg: DictConfig) -> None:
     if not a.adaptive_lr_factor > 1:
         raise ConfigError(f"agent.adaptive_lr_factor must be > 1, got "
                           f"{a.adaptive_lr_factor}")
-    if (str(a.lr_schedule) == LRSchedule.adaptive.value
+    if (str(a.lr_schedule) in ADAPTIVE_SCHEDULES
             and not a.adaptive_lr_min <= a.lr <= a.adaptive_lr_max):
         raise ConfigError(f"agent.lr ({a.lr}) must lie in [agent.adaptive_lr_min, "
                           f"agent.adaptive_lr_max] ([{a.adaptive_lr_min}, "
-                          f"{a.adaptive_lr_max}]) with agent.lr_schedule=adaptive")
+                          f"{a.adaptive_lr_max}]) with agent.lr_schedule="
+                          f"{a.lr_schedule}")
     if a.weight_decay < 0:
         raise ConfigError(f"agent.weight_decay must be >= 0, got {a.weight_decay}")
     if a.weight_decay > 0 and str(a.optimizer) != Optimizer.adamw.value:
@@ -569,9 +580,10 @@ def _check_finite(cfg: DictConfig, prefix: str = "") -> None:
             raise ConfigError(f"{prefix}{key} must be finite, got {value}")
 
 
-__all__ = ["Activation", "CheckpointConfig", "CollectorBackend", "CollectorConfig",
-           "ConfigError", "CriticLoss", "Device", "ENV_SCHEMAS", "EnvBackend",
-           "EvalConfig", "Integrator", "LRSchedule", "LoggerConfig", "Optimizer",
+__all__ = ["ADAPTIVE_SCHEDULES", "Activation", "CheckpointConfig", "CollectorBackend",
+           "CollectorConfig", "ConfigError", "CriticLoss", "Device", "ENV_SCHEMAS",
+           "EnvBackend", "EvalConfig", "Integrator", "LRSchedule", "LoggerConfig",
+           "Optimizer",
            "PPOConfig", "RewardName", "RewardSchema",
            "ThreadsConfig", "TrainConfig", "env_schema", "register_configs",
            "reward_config", "reward_schema", "task_config", "unknown_keys", "validate"]

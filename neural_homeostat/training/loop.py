@@ -3,7 +3,8 @@
 One iteration (SPEC 5), :func:`iterate`:
 
 1. set the learning rate of this iteration (linear, ``lr`` -> ``lr_final``; with
-   ``agent.lr_schedule=adaptive`` the update steers it and the optimiser keeps it);
+   ``agent.lr_schedule=adaptive`` or ``adaptive_update`` the update steers it and the
+   optimiser keeps it);
 2. seed torch from (seed, iteration); with ``collector.reset_each_iteration`` also the
    environments, which start fresh episodes;
 3. collect ``frames_per_batch`` steps with the current policy (sampled actions);
@@ -33,7 +34,7 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 
 from neural_homeostat.runs.lock import locked
 from neural_homeostat.training import factories, integrators
-from neural_homeostat.training.config import task_config, validate
+from neural_homeostat.training.config import ADAPTIVE_SCHEDULES, task_config, validate
 from neural_homeostat.training.evaluate import (EvalResult, make_eval_env, nan_metrics,
                                                test_runs)
 from neural_homeostat.training.loggers import open_loggers
@@ -169,7 +170,7 @@ def _run(cfg: DictConfig, run_dir: Path, state: dict[str, Any] | None,
 def iterate(k: int, cfg: DictConfig, collector, learner: factories.Learner,
             progress: Progress, env_root: int, task: Any) -> dict[str, Any]:
     """Iteration ``k`` (0-based): seed, collect, update; its metrics row (eval/ NaN)."""
-    if str(cfg.agent.lr_schedule) == "adaptive":
+    if str(cfg.agent.lr_schedule) in ADAPTIVE_SCHEDULES:
         lr = learner.lr  # agent.lr at the start, then where the update left it
     else:
         lr = linear_lr(k, cfg.iterations, cfg.agent.lr, cfg.agent.lr_final)

@@ -12,7 +12,12 @@ Two optional controls of the update's size (both off by default, as in the paper
   learning rate is divided by ``agent.adaptive_lr_factor`` when the minibatch's KL
   estimate exceeds ``2 * desired_kl`` and multiplied by it when it is below
   ``desired_kl / 2``, within ``[adaptive_lr_min, adaptive_lr_max]``. The rate lives in
-  the optimiser's state, so a resumed run carries it on exactly.
+  the optimiser's state, so a resumed run carries it on exactly;
+- ``agent.lr_schedule=adaptive_update``: the same rule once per update, on the KL of
+  the whole update (``update/kl``), after its last step: every step of an update takes
+  the same rate, and the next update starts where this one left it. The per-step rule
+  reads each minibatch's KL against the collecting policy, so it climbs from the
+  floor anew in every update (a ramp); this one does not.
 
 After the epochs, :func:`update_health` measures once, on the whole batch, how far the
 update moved the policy and how well the critic fits (the ``update/`` metrics).
@@ -30,6 +35,7 @@ from tensordict import TensorDictBase
 
 from neural_homeostat.agents import standardise_advantage, total_loss
 from neural_homeostat.agents.models import LOG_PROB_KEY, VALUE_KEY
+from neural_homeostat.training.config import LRSchedule
 from neural_homeostat.training.factories import Learner
 from neural_homeostat.training.metrics import LOSS_KEYS, LOSS_METRICS
 
@@ -81,7 +87,7 @@ class StepOptions:
         return cls(grad_chunk=int(agent.grad_chunk),
                    max_grad_norm=float(agent.max_grad_norm),
                    target_kl=None if target is None else float(target),
-                   adaptive=str(agent.lr_schedule) == "adaptive",
+                   adaptive=str(agent.lr_schedule) == LRSchedule.adaptive.value,
                    desired_kl=float(agent.desired_kl),
                    adaptive_lr_factor=float(agent.adaptive_lr_factor),
                    adaptive_lr_min=float(agent.adaptive_lr_min),
@@ -209,9 +215,10 @@ def ppo_update(batch: TensorDictBase, learner: Learner,
     the ``loss/`` metrics averaged over every minibatch of the iteration (a stopped
     minibatch's included: its losses were measured), and the ``update/`` metrics:
     :func:`update_health`, the gradient steps taken (``update/steps``), the epochs
-    begun (``update/epochs``), the learning rate after the update (``update/lr_end``)
-    and the largest rate a step of it took (``update/lr_peak``: with the adaptive
-    rate, the top of the ramp that ``lr_end`` cannot show).
+    begun (``update/epochs``), the learning rate after the update (``update/lr_end``;
+    with ``lr_schedule=adaptive_update``, the rate adapted to ``update/kl``, which the
+    next update takes) and the largest rate a step of it took (``update/lr_peak``: with
+    the adaptive rate, the top of the ramp that ``lr_end`` cannot show).
     """
     if learner.reward_scaler is not None:
         learner.reward_scaler.scale_(batch.get(("next", "reward")),
@@ -245,6 +252,8 @@ def ppo_update(batch: TensorDictBase, learner: Learner,
             break
     out = {k: (sums[k] / counts[k] if counts[k] else math.nan) for k in LOSS_KEYS}
     out.update(update_health(flat, learner, agent))
+    if str(agent.lr_schedule) == LRSchedule.adaptive_update.value:
+        learner.set_lr(adapted_lr(learner.lr, out["update/kl"], opts))
     out.update({"update/steps": float(steps), "update/epochs": float(epochs),
                 "update/lr_end": learner.lr,
                 "update/lr_peak": lr_peak if steps else learner.lr})

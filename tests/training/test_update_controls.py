@@ -1,5 +1,5 @@
-"""The update's health metrics and its two size controls (``agent.target_kl``,
-``agent.lr_schedule=adaptive``): measured once on the whole batch, stopping or steering
+"""The update's health metrics and its size controls (``agent.target_kl``,
+``agent.lr_schedule=adaptive`` and ``adaptive_update``): measured once on the whole batch, stopping or steering
 the update as SB3 and RSL-RL do, and resuming exactly."""
 
 from __future__ import annotations
@@ -165,6 +165,25 @@ def test_lr_peak_is_the_top_of_the_adaptive_ramp_and_the_rate_of_a_fixed_one(age
     assert out["update/lr_end"] < out["update/lr_peak"]
 
 
+def test_an_update_adaptive_rate_is_one_rate_an_update_adapted_to_its_whole_kl(agent):
+    # adaptive_update: every step takes the update's starting rate (no ramp), and only
+    # after the last one is the rate adapted, to the whole update's KL.
+    for desired, factor in ((1e-12, 1 / 1.5), (1.0, 1.5)):
+        a = with_(agent, lr_schedule="adaptive_update", desired_kl=desired,
+                  adaptive_lr_factor=1.5)
+        learner = make_learner(a)
+        out = ppo_update(collected(learner), learner, a)
+        assert out["update/steps"] == 16
+        assert out["update/lr_peak"] == a.lr
+        assert learner.lr == out["update/lr_end"] == pytest.approx(a.lr * factor)
+        assert out["update/lr_end"] == adapted_lr(a.lr, out["update/kl"], a)
+    # A KL inside [desired / 2, 2 desired] leaves the rate where it is.
+    a = with_(agent, lr_schedule="adaptive_update", desired_kl=out["update/kl"])
+    learner = make_learner(a)
+    out = ppo_update(collected(learner), learner, a)
+    assert learner.lr == a.lr
+
+
 def test_adamw_decays_the_weights_it_was_asked_to(agent):
     learner = make_learner(with_(agent, optimizer="adamw", weight_decay=1e-2))
     assert isinstance(learner.optimizer, torch.optim.AdamW)
@@ -184,13 +203,15 @@ def test_a_bad_control_value_is_refused_naming_its_key(compose_config, override,
         validate(compose_config(override))
 
 
-def test_an_adaptive_rate_outside_its_bounds_is_refused(compose_config):
-    with pytest.raises(ConfigError, match="agent.lr .* must lie in"):
-        validate(compose_config("agent.lr_schedule=adaptive", "agent.lr=0.1"))
+@pytest.mark.parametrize("schedule", ["adaptive", "adaptive_update"])
+def test_an_adaptive_rate_outside_its_bounds_is_refused(compose_config, schedule):
+    with pytest.raises(ConfigError, match=f"agent.lr .* must lie in .*={schedule}$"):
+        validate(compose_config(f"agent.lr_schedule={schedule}", "agent.lr=0.1"))
 
 
 @pytest.mark.parametrize("controls", [
     ("agent.lr_schedule=adaptive", "agent.desired_kl=0.001"),
+    ("agent.lr_schedule=adaptive_update", "agent.desired_kl=0.000001"),
     ("agent.target_kl=0.00001",),
 ])
 def test_a_resumed_run_with_a_control_repeats_an_uninterrupted_one_exactly(
@@ -206,7 +227,7 @@ def test_a_resumed_run_with_a_control_repeats_an_uninterrupted_one_exactly(
     resumed = pd.read_csv(resumed_dir / "metrics.csv").drop(columns=list(TIMING))
     pd.testing.assert_frame_equal(straight, resumed)
     lrs = straight["train/lr"].tolist()
-    if "agent.lr_schedule=adaptive" in controls:
+    if controls[0].startswith("agent.lr_schedule="):
         assert len(set(lrs)) == 3  # the rate moved from iteration to iteration
     else:
         assert (straight["update/steps"] < 8).any()  # 8 = 4 epochs x 2 minibatches
