@@ -19,7 +19,14 @@ as ``neural_homeostat.runs.snapshot`` copied them. Writes into ``out``:
   ``ratio_same_hours`` (to the reference's curve, interpolated linearly at this run's
   training hours; empty beyond the reference's range) and ``z_same_frames`` (the
   difference of the two final tests in standard errors);
-- ``ladder.png``: test length and meals against frames and against hours, a line per run.
+- ``ladder_seeds.csv``: per rung, task and reward, its seeds and the mean, lowest and
+  highest latest test length over them, and, over the seeds the ``reference`` rung
+  also ran, the ratio of the two means (``ratio_of_means``) and the lowest and highest
+  per-seed ``ratio_same_frames``: one seed's run on this task can be 2 x another's with
+  the same recipe, so a rung's gain is read over seeds;
+- ``ladder.png``: test length and meals against frames and against hours, a line per run;
+- ``ladder_seeds.png``: each run's latest test length, a column per rung run on more
+  than one seed (and the reference), a marker per seed.
 """
 
 from __future__ import annotations
@@ -120,6 +127,36 @@ def compare(points: pd.DataFrame, runs: pd.DataFrame, reference: str) -> pd.Data
     return runs
 
 
+def seeds(runs: pd.DataFrame, reference: str) -> pd.DataFrame:
+    """Per rung, task and reward of ``runs`` (as :func:`compare` returns them): its
+    seeds, the mean, lowest and highest latest test length over them, and against the
+    ``reference`` rung over the seeds both ran: the ratio of the two mean latest test
+    lengths and the range of the per-seed ``ratio_same_frames`` (NaN without a shared
+    seed)."""
+    rows = []
+    for (rung, task, reward), group in runs.groupby(["rung", "task", "reward"], sort=False):
+        tested = group[group.latest_test_length.notna()]
+        ref = runs[(runs.rung == reference) & (runs.task == task) & (runs.reward == reward)
+                   & runs.latest_test_length.notna()].set_index("seed")
+        shared = tested[tested.seed.isin(ref.index)
+                        & tested.ratio_same_frames.notna()].set_index("seed")
+        row = {"rung": rung, "task": task, "reward": reward,
+               "seeds": " ".join(str(seed) for seed in sorted(tested.seed, key=int)),
+               "n_seeds": len(tested),
+               "mean_test_length": tested.latest_test_length.mean(),
+               "min_test_length": tested.latest_test_length.min(),
+               "max_test_length": tested.latest_test_length.max(),
+               "shared_seeds": len(shared), "ratio_of_means": math.nan,
+               "min_ratio_same_frames": math.nan, "max_ratio_same_frames": math.nan}
+        if len(shared):
+            row["ratio_of_means"] = (shared.latest_test_length.mean()
+                                     / ref.loc[shared.index, "latest_test_length"].mean())
+            row["min_ratio_same_frames"] = shared.ratio_same_frames.min()
+            row["max_ratio_same_frames"] = shared.ratio_same_frames.max()
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def read_ladder(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(per test run rows, per run rows) of the rung runs under ``folder``."""
     points, runs = [], []
@@ -180,6 +217,45 @@ def draw(points: pd.DataFrame, path: Path) -> None:
     plt.close(fig)
 
 
+def draw_seeds(runs: pd.DataFrame, reference: str, path: Path) -> bool:
+    """``ladder_seeds.png``: the latest test length of every run of a rung run on more
+    than one seed, and of the reference, a column per rung (task and reward) and a
+    marker per seed; False (nothing drawn) when no rung has two seeds."""
+    tested = runs[runs.latest_test_length.notna()]
+    counts = tested.groupby(["rung", "task", "reward"]).seed.nunique()
+    keep = [key for key, n in counts.items() if n > 1]
+    if not keep:
+        return False
+    keep += [key for key in counts.index if key[0] == reference and key not in keep
+             and any(key[1:] == k[1:] for k in keep)]
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    keep.sort(key=lambda key: (key[1], key[2], key[0] != reference, key[0]))
+    all_seeds = sorted(tested.seed.unique(), key=int)
+    markers = "osD^v<>pPX*h"
+    fig, ax = plt.subplots(figsize=(1.2 * len(keep) + 3, 4.5))
+    for x, (rung, task, reward) in enumerate(keep):
+        group = tested[(tested.rung == rung) & (tested.task == task)
+                       & (tested.reward == reward)]
+        ax.hlines(group.latest_test_length.mean(), x - 0.3, x + 0.3, color="k")
+        for _, run in group.iterrows():
+            seed = all_seeds.index(run.seed)
+            ax.plot(x, run.latest_test_length, linestyle="none",
+                    marker=markers[seed % len(markers)], color=f"C{seed % 10}",
+                    label=f"seed {run.seed}")
+    handles, labels = ax.get_legend_handles_labels()
+    unique = dict(zip(labels, handles))
+    ax.legend(unique.values(), unique.keys(), fontsize=8)
+    ax.set_xticks(range(len(keep)), [f"{r}\n{t} {w}" for r, t, w in keep])
+    ax.set_ylabel("latest test length (control steps)")
+    ax.set_title("Recipe ladder over seeds: a marker per run, a bar at the mean")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True
+
+
 def main(argv: Sequence[str]) -> None:
     cfg = parse_args(LadderConfig, argv)
     folder = Path(cfg.runs)
@@ -193,11 +269,17 @@ def main(argv: Sequence[str]) -> None:
     out.mkdir(parents=True, exist_ok=True)
     points.to_csv(out / "ladder.csv", index=False)
     runs.to_csv(out / "ladder_runs.csv", index=False)
+    by_seed = seeds(runs, cfg.reference)
+    by_seed.to_csv(out / "ladder_seeds.csv", index=False)
+    written = [out / "ladder.csv", out / "ladder_runs.csv", out / "ladder_seeds.csv"]
     if not points.empty:
         draw(points, out / "ladder.png")
+        written.append(out / "ladder.png")
+    if draw_seeds(runs, cfg.reference, out / "ladder_seeds.png"):
+        written.append(out / "ladder_seeds.png")
     print(runs.to_string(index=False))
-    print(f"wrote {out / 'ladder.csv'}, {out / 'ladder_runs.csv'}"
-          + (f", {out / 'ladder.png'}" if not points.empty else ""))
+    print(by_seed[by_seed.n_seeds > 1].to_string(index=False))
+    print("wrote " + ", ".join(str(path) for path in written))
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import sys
 
 import pandas as pd
 
-from neural_homeostat.experiments.ladder import compare, kl_share, read_ladder
+from neural_homeostat.experiments.ladder import compare, kl_share, read_ladder, seeds
 
 
 def write_run(folder, name, kl=None, lengths=(7000.0, 9000.0), hours=(1800.0, 1800.0, 3600.0),
@@ -62,7 +62,14 @@ def test_the_command_writes_its_table_and_figure_and_refuses_an_empty_folder(tmp
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert {p.name for p in (tmp_path / "out").iterdir()} == {
-        "ladder.csv", "ladder_runs.csv", "ladder.png"}
+        "ladder.csv", "ladder_runs.csv", "ladder_seeds.csv", "ladder.png"}
+    # A rung on two seeds: its seeds' figure too.
+    write_run(tmp_path / "runs", "a_trp_homeo_s0", kl=[0.01, 0.01, 0.01])
+    done = subprocess.run([sys.executable, "-m", "neural_homeostat.experiments.ladder",
+                           f"runs={tmp_path / 'runs'}", f"out={tmp_path / 'out'}"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "out" / "ladder_seeds.png").stat().st_size > 0
     (tmp_path / "empty").mkdir()
     done = subprocess.run([sys.executable, "-m", "neural_homeostat.experiments.ladder",
                            f"runs={tmp_path / 'empty'}"], capture_output=True, text=True)
@@ -95,3 +102,24 @@ def test_each_run_is_compared_with_the_reference_at_the_same_frames_and_hours(tm
     assert runs.loc["h_trp_shaped_s0"][["ratio_same_frames", "ratio_same_hours"]].isna().all()
     assert runs.at["g_trp_shaped_s1000", "ratio_same_frames"] == 1.0
     assert math.isnan(runs.at["g_trp_shaped_s1000", "ratio_same_hours"])
+
+
+def test_a_rung_over_seeds_is_read_against_the_reference_on_the_seeds_both_ran(tmp_path):
+    # a: 9,000 (seed 1000) and 6,000 (seed 0); f: 18,000 (1000), 6,000 (0), 7,500 (1).
+    write_run(tmp_path, "a_trp_shaped_s1000")
+    write_run(tmp_path, "a_trp_shaped_s0", lengths=(7000.0, 6000.0))
+    write_run(tmp_path, "f_trp_shaped_s1000", lengths=(7000.0, 18000.0))
+    write_run(tmp_path, "f_trp_shaped_s0", lengths=(7000.0, 6000.0))
+    write_run(tmp_path, "f_trp_shaped_s1", lengths=(7000.0, 7500.0))
+    write_run(tmp_path, "f_trp_homeo_s1", lengths=(7000.0, 7500.0))
+    table = seeds(compare(*read_ladder(tmp_path), reference="a"), "a")
+    table = table.set_index(["rung", "reward"])
+    f = table.loc[("f", "shaped")]
+    assert f.seeds == "0 1 1000" and f.n_seeds == 3 and f.shared_seeds == 2
+    assert f.mean_test_length == 10500.0
+    assert (f.min_test_length, f.max_test_length) == (6000.0, 18000.0)
+    assert f.ratio_of_means == (18000.0 + 6000.0) / (9000.0 + 6000.0)
+    assert (f.min_ratio_same_frames, f.max_ratio_same_frames) == (1.0, 2.0)
+    assert table.loc[("a", "shaped")].ratio_of_means == 1.0
+    homeo = table.loc[("f", "homeo")]  # no reference on homeo: no ratio
+    assert homeo.shared_seeds == 0 and math.isnan(homeo.ratio_of_means)
