@@ -245,7 +245,7 @@ def draw_seeds(runs: pd.DataFrame, reference: str, path: Path) -> bool:
                     marker=markers[seed % len(markers)], color=f"C{seed % 10}",
                     label=f"seed {run.seed}")
     handles, labels = ax.get_legend_handles_labels()
-    unique = dict(zip(labels, handles))
+    unique = dict(sorted(zip(labels, handles), key=lambda item: int(item[0].split()[-1])))
     ax.legend(unique.values(), unique.keys(), fontsize=8)
     ax.set_xticks(range(len(keep)), [f"{r}\n{t} {w}" for r, t, w in keep])
     ax.set_ylabel("latest test length (control steps)")
