@@ -24,7 +24,9 @@ as ``neural_homeostat.runs.snapshot`` copied them. Writes into ``out``:
   also ran, the ratio of the two means (``ratio_of_means``) and the lowest and highest
   per-seed ``ratio_same_frames``: one seed's run on this task can be 2 x another's with
   the same recipe, so a rung's gain is read over seeds;
-- ``ladder.png``: test length and meals against frames and against hours, a line per run;
+- ``ladder.png``: test length and meals against frames and against hours, a line per
+  run of the tuning ``seed`` (the ladder proper: one seed a rung; the other seeds are
+  read in ``ladder_seeds.png``), the reference in black;
 - ``ladder_seeds.png``: each run's latest test length, a column per rung run on more
   than one seed (and the reference), a marker per seed.
 """
@@ -63,6 +65,8 @@ class LadderConfig:
     reference: str = "a"
     """The rung every run is compared with (issue 29: rung a, ``experiment=fast_v1``,
     ``experiment=fast`` until 2026-12-22)."""
+    seed: int = 1000
+    """The tuning seed: ``ladder.png`` draws the runs of this seed (issue 29: 1000)."""
 
 
 def _meals(metrics: pd.DataFrame) -> pd.Series:
@@ -188,33 +192,47 @@ def read_ladder(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
     return pd.DataFrame(points), pd.DataFrame(runs)
 
 
-def draw(points: pd.DataFrame, path: Path) -> None:
+def draw(points: pd.DataFrame, path: Path, seed: int, reference: str) -> list[str]:
+    """``ladder.png``: the curves of the runs of the tuning ``seed``, a colour and
+    marker per rung (the reference in black), a line style per reward; the runs drawn
+    (none: no figure)."""
+    points = points[points.seed == str(seed)]
+    if points.empty:
+        return []
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharey="row")
-    # one colour per rung (the same on every reward), one line style per reward
+    fig, axes = plt.subplots(2, 2, figsize=(13, 7), sharey="row")
     rungs = sorted(points.rung.unique())
-    colours = plt.get_cmap("tab20")
+    colours, markers = plt.get_cmap("tab20"), "osD^v"
     styles = {"shaped": "-", "homeo": "--", "biased": "-.", "cartpole": ":"}
+    drawn = []
     for run, group in points.groupby("run"):
         first = group.iloc[0]
-        look = dict(color=colours(rungs.index(first.rung) % 20),
-                    linestyle=styles.get(first.reward, "-"), marker="o", label=run)
+        k = rungs.index(first.rung)
+        look = dict(color="k" if first.rung == reference else colours(k % 20),
+                    linewidth=2.5 if first.rung == reference else 1.2,
+                    linestyle=styles.get(first.reward, "-"),
+                    marker=markers[(k // 20) % len(markers)],
+                    label=f"{first.rung} {first.reward}")
         for col, x in enumerate(("frames", "hours")):
             for row, y in enumerate(("test_length", "meals")):
                 axes[row, col].plot(group[x], group[y], **look)
+        drawn.append(run)
     for col, label in enumerate(("frames (environment steps)",
                                  "training hours (collection + update)")):
         axes[1, col].set_xlabel(label)
     axes[0, 0].set_ylabel("mean test length (control steps)")
     axes[1, 0].set_ylabel("meals per test episode")
-    axes[0, 1].legend(fontsize=7)
-    fig.suptitle("Recipe ladder (issue 29): one line per rung run; colour: the rung, "
-                 "line: the reward")
-    fig.tight_layout()
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="center right", fontsize=8, ncol=1 + len(labels) // 26,
+               title=f"rung, reward (seed {seed})", title_fontsize=8)
+    fig.suptitle(f"Recipe ladder (issue 29), seed {seed}: a line per rung run; "
+                 f"black: rung {reference}; dashed: homeo")
+    fig.tight_layout(rect=(0, 0, 0.84, 1))
     fig.savefig(path, dpi=100)
     plt.close(fig)
+    return drawn
 
 
 def draw_seeds(runs: pd.DataFrame, reference: str, path: Path) -> bool:
@@ -272,8 +290,7 @@ def main(argv: Sequence[str]) -> None:
     by_seed = seeds(runs, cfg.reference)
     by_seed.to_csv(out / "ladder_seeds.csv", index=False)
     written = [out / "ladder.csv", out / "ladder_runs.csv", out / "ladder_seeds.csv"]
-    if not points.empty:
-        draw(points, out / "ladder.png")
+    if draw(points, out / "ladder.png", cfg.seed, cfg.reference):
         written.append(out / "ladder.png")
     if draw_seeds(runs, cfg.reference, out / "ladder_seeds.png"):
         written.append(out / "ladder_seeds.png")

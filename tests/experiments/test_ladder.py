@@ -10,7 +10,7 @@ import sys
 
 import pandas as pd
 
-from neural_homeostat.experiments.ladder import compare, kl_share, read_ladder, seeds
+from neural_homeostat.experiments.ladder import compare, draw, kl_share, read_ladder, seeds
 
 
 def write_run(folder, name, kl=None, lengths=(7000.0, 9000.0), hours=(1800.0, 1800.0, 3600.0),
@@ -123,3 +123,16 @@ def test_a_rung_over_seeds_is_read_against_the_reference_on_the_seeds_both_ran(t
     assert table.loc[("a", "shaped")].ratio_of_means == 1.0
     homeo = table.loc[("f", "homeo")]  # no reference on homeo: no ratio
     assert homeo.shared_seeds == 0 and math.isnan(homeo.ratio_of_means)
+
+
+def test_the_curves_figure_draws_the_tuning_seed_only(tmp_path):
+    write_run(tmp_path, "a_trp_shaped_s1000")
+    write_run(tmp_path, "f_trp_shaped_s1000")
+    write_run(tmp_path, "f_trp_shaped_s0")
+    points = read_ladder(tmp_path)[0]
+    drawn = draw(points, tmp_path / "ladder.png", seed=1000, reference="a")
+    assert sorted(drawn) == ["a_trp_shaped_s1000", "f_trp_shaped_s1000"]
+    assert (tmp_path / "ladder.png").stat().st_size > 0
+    # No run of that seed: no figure.
+    assert draw(points, tmp_path / "none.png", seed=7, reference="a") == []
+    assert not (tmp_path / "none.png").exists()
