@@ -196,6 +196,8 @@ def draw(points: pd.DataFrame, path: Path, seed: int, reference: str) -> list[st
     """``ladder.png``: the curves of the runs of the tuning ``seed``, a colour and
     marker per rung (the reference in black), a line style per reward; the runs drawn
     (none: no figure)."""
+    if points.empty:  # no run has a test yet
+        return []
     points = points[points.seed == str(seed)]
     if points.empty:
         return []

@@ -136,3 +136,4 @@ def test_the_curves_figure_draws_the_tuning_seed_only(tmp_path):
     # No run of that seed: no figure.
     assert draw(points, tmp_path / "none.png", seed=7, reference="a") == []
     assert not (tmp_path / "none.png").exists()
+    assert draw(points.iloc[0:0], tmp_path / "none.png", seed=1000, reference="a") == []
