@@ -19,11 +19,13 @@ as ``neural_homeostat.runs.snapshot`` copied them. Writes into ``out``:
   ``ratio_same_hours`` (to the reference's curve, interpolated linearly at this run's
   training hours; empty beyond the reference's range) and ``z_same_frames`` (the
   difference of the two final tests in standard errors);
-- ``ladder_seeds.csv``: per rung, task and reward, its seeds and the mean, lowest and
-  highest latest test length over them, and, over the seeds the ``reference`` rung
-  also ran, the ratio of the two means (``ratio_of_means``) and the lowest and highest
-  per-seed ``ratio_same_frames``: one seed's run on this task can be 2 x another's with
-  the same recipe, so a rung's gain is read over seeds;
+- ``ladder_seeds.csv``: per rung, task and reward, over its runs tested as far as
+  its furthest (an unfinished run is left out until it gets there): the frames of
+  those tests, its seeds and the mean, lowest and highest test length over them, and,
+  over the seeds the ``reference`` rung also ran to those frames, the ratio of the two
+  means (``ratio_of_means``) and the lowest and highest per-seed
+  ``ratio_same_frames``: one seed's run on this task can be 2 x another's with the
+  same recipe, so a rung's gain is read over seeds;
 - ``ladder.png``: test length and meals against frames and against hours, a line per
   run of the tuning ``seed`` (the ladder proper: one seed a rung; the other seeds are
   read in ``ladder_seeds.png``), the reference in black;
@@ -131,20 +133,31 @@ def compare(points: pd.DataFrame, runs: pd.DataFrame, reference: str) -> pd.Data
     return runs
 
 
+def furthest_tests(runs: pd.DataFrame) -> pd.DataFrame:
+    """The runs of ``runs`` whose latest test is at the furthest frames a run of their
+    rung, task and reward was tested at: a rung's seeds are read at the same frames, so
+    a run not yet as far (one carried over unfinished) is left out until it is."""
+    tested = runs[runs.latest_test_length.notna()]
+    furthest = tested.groupby(["rung", "task", "reward"]).latest_test_frames.transform("max")
+    return tested[tested.latest_test_frames == furthest]
+
+
 def seeds(runs: pd.DataFrame, reference: str) -> pd.DataFrame:
-    """Per rung, task and reward of ``runs`` (as :func:`compare` returns them): its
-    seeds, the mean, lowest and highest latest test length over them, and against the
-    ``reference`` rung over the seeds both ran: the ratio of the two mean latest test
-    lengths and the range of the per-seed ``ratio_same_frames`` (NaN without a shared
-    seed)."""
+    """Per rung, task and reward of ``runs`` (as :func:`compare` returns them), over the
+    runs :func:`furthest_tests` keeps: the frames of their tests, their seeds, the
+    mean, lowest and highest test length over them, and against the ``reference``
+    rung's tests at the same frames, over the seeds both ran: the ratio of the two mean
+    test lengths and the range of the per-seed ``ratio_same_frames`` (NaN without a
+    shared seed)."""
     rows = []
-    for (rung, task, reward), group in runs.groupby(["rung", "task", "reward"], sort=False):
-        tested = group[group.latest_test_length.notna()]
-        ref = runs[(runs.rung == reference) & (runs.task == task) & (runs.reward == reward)
-                   & runs.latest_test_length.notna()].set_index("seed")
+    kept = furthest_tests(runs)
+    for (rung, task, reward), tested in kept.groupby(["rung", "task", "reward"], sort=False):
+        frames = int(tested.latest_test_frames.iloc[0])
+        ref = kept[(kept.rung == reference) & (kept.task == task) & (kept.reward == reward)
+                   & (kept.latest_test_frames == frames)].set_index("seed")
         shared = tested[tested.seed.isin(ref.index)
                         & tested.ratio_same_frames.notna()].set_index("seed")
-        row = {"rung": rung, "task": task, "reward": reward,
+        row = {"rung": rung, "task": task, "reward": reward, "frames": frames,
                "seeds": " ".join(str(seed) for seed in sorted(tested.seed, key=int)),
                "n_seeds": len(tested),
                "mean_test_length": tested.latest_test_length.mean(),
@@ -184,6 +197,8 @@ def read_ladder(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
         runs.append({**name, "iterations": int(metrics["iteration"].iloc[-1]),
                      "frames": int(metrics["frames"].iloc[-1]),
                      "hours": float(hours.iloc[-1]),
+                     "latest_test_frames": (math.nan if last is None else
+                                            int(metrics.at[last, "frames"])),
                      "latest_test_length": (math.nan if last is None else
                                             float(metrics.at[last, "eval/length_mean"])),
                      "latest_meals": math.nan if last is None else float(meals.at[last]),
@@ -201,20 +216,21 @@ def draw(points: pd.DataFrame, path: Path, seed: int, reference: str) -> list[st
     points = points[points.seed == str(seed)]
     if points.empty:
         return []
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(2, 2, figsize=(13, 7), sharey="row")
+    from matplotlib import colormaps
+    from matplotlib.figure import Figure
+
+    from neural_homeostat.experiments.analysis.plots import REWARD_STYLES, save
+    fig = Figure(figsize=(13, 7))
+    axes = fig.subplots(2, 2, sharey="row")
     rungs = sorted(points.rung.unique())
-    colours, markers = plt.get_cmap("tab20"), "osD^v"
-    styles = {"shaped": "-", "homeo": "--", "biased": "-.", "cartpole": ":"}
+    colours, markers = colormaps["tab20"], "osD^v"
     drawn = []
     for run, group in points.groupby("run"):
         first = group.iloc[0]
         k = rungs.index(first.rung)
         look = dict(color="k" if first.rung == reference else colours(k % 20),
                     linewidth=2.5 if first.rung == reference else 1.2,
-                    linestyle=styles.get(first.reward, "-"),
+                    linestyle=REWARD_STYLES.get(first.reward, ("-",))[0],
                     marker=markers[(k // 20) % len(markers)],
                     label=f"{first.rung} {first.reward}")
         for col, x in enumerate(("frames", "hours")):
@@ -232,29 +248,30 @@ def draw(points: pd.DataFrame, path: Path, seed: int, reference: str) -> list[st
     fig.suptitle(f"Recipe ladder (issue 29), seed {seed}: a line per rung run; "
                  f"black: rung {reference}; dashed: homeo")
     fig.tight_layout(rect=(0, 0, 0.84, 1))
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save(fig, path, dpi=100)
     return drawn
 
 
 def draw_seeds(runs: pd.DataFrame, reference: str, path: Path) -> bool:
     """``ladder_seeds.png``: the latest test length of every run of a rung run on more
     than one seed, and of the reference, a column per rung (task and reward) and a
-    marker per seed; False (nothing drawn) when no rung has two seeds."""
-    tested = runs[runs.latest_test_length.notna()]
+    marker per seed, over the runs :func:`furthest_tests` keeps; False (nothing
+    drawn) when no rung has two seeds."""
+    tested = furthest_tests(runs)
     counts = tested.groupby(["rung", "task", "reward"]).seed.nunique()
     keep = [key for key, n in counts.items() if n > 1]
     if not keep:
         return False
     keep += [key for key in counts.index if key[0] == reference and key not in keep
              and any(key[1:] == k[1:] for k in keep)]
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+
+    from neural_homeostat.experiments.analysis.plots import save
     keep.sort(key=lambda key: (key[1], key[2], key[0] != reference, key[0]))
     all_seeds = sorted(tested.seed.unique(), key=int)
     markers = "osD^v<>pPX*h"
-    fig, ax = plt.subplots(figsize=(1.2 * len(keep) + 3, 4.5))
+    fig = Figure(figsize=(1.2 * len(keep) + 3, 4.5))
+    ax = fig.subplots()
     for x, (rung, task, reward) in enumerate(keep):
         group = tested[(tested.rung == rung) & (tested.task == task)
                        & (tested.reward == reward)]
@@ -271,8 +288,7 @@ def draw_seeds(runs: pd.DataFrame, reference: str, path: Path) -> bool:
     ax.set_ylabel("latest test length (control steps)")
     ax.set_title("Recipe ladder over seeds: a marker per run, a bar at the mean")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save(fig, path, dpi=100)
     return True
 
 

@@ -125,6 +125,18 @@ def test_a_rung_over_seeds_is_read_against_the_reference_on_the_seeds_both_ran(t
     assert homeo.shared_seeds == 0 and math.isnan(homeo.ratio_of_means)
 
 
+def test_a_run_not_yet_tested_as_far_as_its_rung_is_left_out_of_the_seeds(tmp_path):
+    write_run(tmp_path, "a_trp_shaped_s1000")
+    write_run(tmp_path, "a_trp_shaped_s0")
+    write_run(tmp_path, "f_trp_shaped_s1000", lengths=(7000.0, 18000.0))
+    # Seed 0 carried over unfinished: tested at 200 frames only, not at 300.
+    write_run(tmp_path, "f_trp_shaped_s0", lengths=(9000.0, math.nan))
+    table = seeds(compare(*read_ladder(tmp_path), reference="a"), "a").set_index("rung")
+    f = table.loc["f"]
+    assert f.frames == 300 and f.seeds == "1000" and f.n_seeds == 1
+    assert f.mean_test_length == 18000.0 and f.ratio_of_means == 2.0
+
+
 def test_the_curves_figure_draws_the_tuning_seed_only(tmp_path):
     write_run(tmp_path, "a_trp_shaped_s1000")
     write_run(tmp_path, "f_trp_shaped_s1000")
